@@ -1,0 +1,303 @@
+"""The on-disk format of a narrated-demonstration dataset, shared by the generator and `ingest`.
+
+One folder per dataset::
+
+    meta/info.json        format_version, fps, image_size, camera, generator config, seed, split
+    meta/episodes.jsonl   one JSON object per video: id, seed, frame count, objects; ``gt_demos``
+                          (ground truth, simulated data only)
+    videos/<id>.mp4       the demonstration video (H.264 via imageio-ffmpeg; audio muxed with --audio)
+    narration/<id>.vtt    WebVTT, one cue per utterance, timed to its demonstration
+    audio/<id>.wav        the narration spoken (only with --audio)
+    frames/<id>.parquet   per frame of one video: video_id, frame_index, time, boxes; gt_* columns
+    frames.parquet        all videos' frame tables, concatenated when the dataset is complete
+
+Columns whose name starts with ``gt_`` (and the ``gt_demos`` field of an episode) are simulator
+ground truth, for evaluation only: training code reads them never.
+
+Every file is written to a temporary name in its final folder and renamed into place, so no
+half-written file is ever visible under its real name.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+FORMAT_VERSION = 1
+
+#: Box struct stored per object per frame: pixel coordinates, x right, y down, inclusive-exclusive.
+BOX_FIELDS = ("object_id", "label", "x1", "y1", "x2", "y2")
+
+
+class DatasetError(Exception):
+    """A dataset folder is missing something, is of another version, or is corrupt."""
+
+
+@dataclass(frozen=True)
+class Cue:
+    """One timed utterance of the narration.
+
+    Attributes:
+        start: start time in seconds.
+        end: end time in seconds (> start).
+        text: the utterance.
+    """
+
+    start: float
+    end: float
+    text: str
+
+
+# ---------------------------------------------------------------------------------------------- writing
+
+
+@contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a temporary path beside `path`; rename it onto `path` only if the block succeeds."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}", dir=path.parent)
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        yield tmp_path
+        os.replace(tmp_path, path)
+    finally:
+        if tmp_path.exists():
+            tmp_path.unlink()
+
+
+def write_json(path: str | os.PathLike, data: Any) -> None:
+    """Write `data` as indented JSON, atomically."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+
+
+def write_info(root: str | os.PathLike, info: dict[str, Any]) -> None:
+    """Write ``meta/info.json``; `format_version` is set here, never by the caller."""
+    write_json(Path(root) / "meta" / "info.json", {**info, "format_version": FORMAT_VERSION})
+
+
+def format_timestamp(seconds: float) -> str:
+    """WebVTT timestamp ``HH:MM:SS.mmm``."""
+    millis = int(round(seconds * 1000))
+    hours, millis = divmod(millis, 3_600_000)
+    minutes, millis = divmod(millis, 60_000)
+    secs, millis = divmod(millis, 1000)
+    return f"{hours:02d}:{minutes:02d}:{secs:02d}.{millis:03d}"
+
+
+def write_vtt(path: str | os.PathLike, cues: list[Cue]) -> None:
+    """Write cues as a WebVTT file, atomically."""
+    lines = ["WEBVTT", ""]
+    for index, cue in enumerate(cues, start=1):
+        lines += [str(index), f"{format_timestamp(cue.start)} --> {format_timestamp(cue.end)}", cue.text, ""]
+    with atomic_path(path) as tmp:
+        tmp.write_text("\n".join(lines), encoding="utf-8")
+
+
+def write_video(path: str | os.PathLike, frames, fps: float, audio_path: str | os.PathLike | None = None) -> None:
+    """Encode RGB frames (an iterable of (H, W, 3) uint8 arrays) as an mp4, atomically.
+
+    With `audio_path` (a wav file) the audio is muxed in as AAC.
+    """
+    import imageio_ffmpeg
+
+    with atomic_path(path) as tmp:
+        writer = None
+        for frame in frames:
+            if writer is None:
+                height, width = frame.shape[:2]
+                writer = imageio_ffmpeg.write_frames(
+                    str(tmp),
+                    (width, height),
+                    fps=fps,
+                    codec="libx264",
+                    quality=None,
+                    bitrate=None,
+                    pix_fmt_out="yuv420p",
+                    macro_block_size=1,
+                    ffmpeg_log_level="error",
+                    audio_path=None if audio_path is None else str(audio_path),
+                    audio_codec=None if audio_path is None else "aac",
+                    output_params=["-crf", "18", "-preset", "veryfast"],
+                )
+                writer.send(None)
+            writer.send(frame.tobytes() if hasattr(frame, "tobytes") else bytes(frame))
+        if writer is None:
+            raise ValueError(f"no frames to write to {path}")
+        writer.close()
+
+
+def write_table(path: str | os.PathLike, table) -> None:
+    """Write a pyarrow Table as Parquet, atomically."""
+    import pyarrow.parquet as pq
+
+    with atomic_path(path) as tmp:
+        pq.write_table(table, tmp)
+
+
+def box_struct_type():
+    """The pyarrow type of one detected/segmented box."""
+    import pyarrow as pa
+
+    return pa.struct(
+        [
+            ("object_id", pa.int32()),
+            ("label", pa.string()),
+            ("x1", pa.float32()),
+            ("y1", pa.float32()),
+            ("x2", pa.float32()),
+            ("y2", pa.float32()),
+        ]
+    )
+
+
+# ---------------------------------------------------------------------------------------------- reading
+
+
+def read_vtt(path: str | os.PathLike) -> list[Cue]:
+    """Read a WebVTT file into cues (via webvtt-py)."""
+    import webvtt
+
+    try:
+        captions = webvtt.read(str(path))
+    except Exception as error:  # webvtt raises several types for malformed files
+        raise DatasetError(f"{path}: not a readable WebVTT file ({error}); regenerate or re-ingest it") from error
+    return [Cue(c.start_in_seconds, c.end_in_seconds, " ".join(c.text.split())) for c in captions]
+
+
+def read_video_frames(path: str | os.PathLike) -> Iterator:
+    """Decode an mp4 into (H, W, 3) uint8 arrays, one by one."""
+    import imageio_ffmpeg
+    import numpy as np
+
+    reader = imageio_ffmpeg.read_frames(str(path), pix_fmt="rgb24")
+    try:
+        meta = next(reader)
+    except (RuntimeError, StopIteration, OSError) as error:
+        raise DatasetError(f"{path}: the video cannot be decoded ({error}); regenerate or re-ingest it") from error
+    width, height = meta["size"]
+    try:
+        for raw in reader:
+            yield np.frombuffer(raw, dtype=np.uint8).reshape(height, width, 3)
+    except RuntimeError as error:
+        raise DatasetError(f"{path}: the video is corrupt ({error}); regenerate or re-ingest it") from error
+    finally:
+        reader.close()
+
+
+class NVDDataset:
+    """A narrated-demonstration dataset folder, checked on opening.
+
+    Args:
+        path: the dataset folder (as written by `narrated generate` or `narrated ingest`).
+
+    Raises:
+        DatasetError: with a message that says what is wrong and what to do.
+    """
+
+    def __init__(self, path: str | os.PathLike) -> None:
+        self.root = Path(path)
+        info_path = self.root / "meta" / "info.json"
+        if not self.root.is_dir():
+            raise DatasetError(f"{self.root}: no such dataset folder; create one with `narrated generate`")
+        if not info_path.is_file():
+            raise DatasetError(
+                f"{info_path} is missing: {self.root} is not a complete dataset; "
+                "re-run `narrated generate` (it resumes) or `narrated ingest`"
+            )
+        try:
+            self.info: dict[str, Any] = json.loads(info_path.read_text(encoding="utf-8"))
+        except (json.JSONDecodeError, UnicodeDecodeError) as error:
+            raise DatasetError(f"{info_path} is not valid JSON ({error}); regenerate the dataset") from error
+        version = self.info.get("format_version")
+        if version != FORMAT_VERSION:
+            raise DatasetError(
+                f"{self.root} has dataset format version {version!r}, but this narrated reads version "
+                f"{FORMAT_VERSION}; regenerate it with this version's `narrated generate`, or install the "
+                "narrated release that wrote it"
+            )
+        self.episodes: list[dict[str, Any]] = self._read_episodes()
+        self._frames = None
+
+    def _read_episodes(self) -> list[dict[str, Any]]:
+        path = self.root / "meta" / "episodes.jsonl"
+        if not path.is_file():
+            raise DatasetError(f"{path} is missing; re-run `narrated generate` (it resumes)")
+        episodes = []
+        for number, line in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
+            if not line.strip():
+                continue
+            try:
+                episodes.append(json.loads(line))
+            except json.JSONDecodeError as error:
+                raise DatasetError(f"{path}:{number} is not valid JSON ({error}); regenerate the dataset") from error
+        return episodes
+
+    @property
+    def video_ids(self) -> list[str]:
+        """Ids of the videos, in order."""
+        return [episode["video_id"] for episode in self.episodes]
+
+    @property
+    def fps(self) -> float:
+        return float(self.info["fps"])
+
+    def episode(self, video_id: str) -> dict[str, Any]:
+        for episode in self.episodes:
+            if episode["video_id"] == video_id:
+                return episode
+        raise KeyError(f"no video {video_id!r} in {self.root}; it has {', '.join(self.video_ids)}")
+
+    def video_path(self, video_id: str) -> Path:
+        path = self.root / "videos" / f"{video_id}.mp4"
+        if not path.is_file():
+            raise DatasetError(f"{path} is missing; re-run `narrated generate` (it resumes)")
+        return path
+
+    def narration(self, video_id: str) -> list[Cue]:
+        """The narration cues of one video."""
+        path = self.root / "narration" / f"{video_id}.vtt"
+        if not path.is_file():
+            raise DatasetError(f"{path} is missing; re-run `narrated generate` (it resumes)")
+        return read_vtt(path)
+
+    def frames(self):
+        """The frame table (pyarrow Table) of the whole dataset."""
+        if self._frames is None:
+            import pyarrow.parquet as pq
+
+            path = self.root / "frames.parquet"
+            if not path.is_file():
+                raise DatasetError(f"{path} is missing; re-run `narrated generate` (it resumes)")
+            try:
+                self._frames = pq.read_table(path)
+            except Exception as error:  # pyarrow raises ArrowInvalid/OSError for truncated files
+                raise DatasetError(
+                    f"{path} is truncated or corrupt ({error}); delete it and re-run `narrated generate`"
+                ) from error
+        return self._frames
+
+    def video_frames(self, video_id: str):
+        """The frame table rows of one video, as a pyarrow Table."""
+        import pyarrow.compute as pc
+
+        table = self.frames()
+        return table.filter(pc.equal(table["video_id"], video_id))
+
+    def read_frames(self, video_id: str) -> Iterator:
+        """Decode one video's frames, as (H, W, 3) uint8 arrays."""
+        return read_video_frames(self.video_path(video_id))
+
+    def __len__(self) -> int:
+        return len(self.episodes)
+
+    def __repr__(self) -> str:
+        return f"NVDDataset({str(self.root)!r}, videos={len(self)})"
