@@ -170,7 +170,17 @@ def read_vtt(path: str | os.PathLike) -> list[Cue]:
         captions = webvtt.read(str(path))
     except Exception as error:  # webvtt raises several types for malformed files
         raise DatasetError(f"{path}: not a readable WebVTT file ({error}); regenerate or re-ingest it") from error
-    return [Cue(c.start_in_seconds, c.end_in_seconds, " ".join(c.text.split())) for c in captions]
+    # webvtt-py's *_in_seconds properties round to whole seconds; parse the stamps ourselves.
+    return [Cue(parse_timestamp(c.start), parse_timestamp(c.end), " ".join(c.text.split())) for c in captions]
+
+
+def parse_timestamp(stamp: str) -> float:
+    """Seconds from a WebVTT/SRT timestamp: ``[HH:]MM:SS.mmm`` (``,`` accepted for SRT)."""
+    parts = stamp.strip().replace(",", ".").split(":")
+    seconds = 0.0
+    for part in parts:
+        seconds = seconds * 60 + float(part)
+    return seconds
 
 
 def read_video_frames(path: str | os.PathLike) -> Iterator:
