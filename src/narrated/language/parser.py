@@ -1,0 +1,276 @@
+"""Parse a narration utterance into a spatial `Goal`: subject, relation, object, and their token spans.
+
+Two backends sit behind `parse`:
+
+* ``"rule"`` (the default) needs no model. It removes disfluencies, finds relation phrases with the
+  synonym tables of `narrated.language.relations`, and reads noun phrases as runs of content words
+  (everything not in the closed classes of `narrated.language.lexicon`). Besides subject–relation–object
+  order ("I am placing the can on the book", "the orange should be in the bowl") it knows containment
+  turned around ("the bowl now holds the orange"), possession ("the book has the can on it") and a
+  fronted relation ("into the bowl goes the orange").
+* ``"spacy"`` reads the same relation phrases, then takes subject and object from a spaCy dependency
+  parse (`narrated.language.spacy_backend`); it needs the optional ``spacy`` extra.
+* ``"auto"`` is the rule backend, falling back to spaCy (when installed) on sentences it cannot parse.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from narrated.goals import RELATIONS, Goal
+from narrated.language import lexicon
+from narrated.language.relations import (
+    CONTAINMENT_VERBS,
+    POSSESSION_VERBS,
+    RelationMatch,
+    find_relations,
+    match_relation,
+)
+from narrated.language.tokenize import tokenize
+
+BACKENDS = ("rule", "spacy", "auto")
+
+Span = tuple[int, int]
+
+
+class ParseError(ValueError):
+    """An utterance could not be read as a spatial goal.
+
+    Attributes:
+        sentence: the utterance.
+        reason: why, in a few words.
+    """
+
+    def __init__(self, sentence: str, reason: str) -> None:
+        self.sentence = sentence
+        self.reason = reason
+        super().__init__(f"cannot parse {sentence!r}: {reason}")
+
+
+class UnsupportedRelationError(ParseError):
+    """The utterance names a relation the system recognises but does not support (e.g. "under").
+
+    Attributes:
+        relation: the relation's name, e.g. ``"next to"``.
+    """
+
+    def __init__(self, sentence: str, relation: str) -> None:
+        self.relation = relation
+        super().__init__(
+            sentence, f"the relation {relation!r} is not supported; supported relations are {', '.join(RELATIONS)}"
+        )
+
+
+@dataclass(frozen=True)
+class ParsedGoal:
+    """A parsed utterance.
+
+    Spans are half-open ``(start, end)`` indices into `tokens`; ``" ".join(tokens[start:end])`` is the
+    subject or object phrase (determiners are outside the span) and the words that name the relation.
+
+    Attributes:
+        goal: the spatial goal.
+        tokens: ``tokenize(sentence)``.
+        subject_span: tokens of the subject phrase.
+        relation_span: tokens that name the relation (the verb, for "the bowl holds the orange").
+        object_span: tokens of the object phrase.
+        backend: the backend that parsed it, ``"rule"`` or ``"spacy"``.
+    """
+
+    goal: Goal
+    tokens: tuple[str, ...]
+    subject_span: Span
+    relation_span: Span
+    object_span: Span
+    backend: str = "rule"
+
+    def phrase(self, span: Span) -> str:
+        """The words of a span, joined by spaces."""
+        return " ".join(self.tokens[span[0] : span[1]])
+
+
+def parse(sentence: str, backend: str = "rule") -> ParsedGoal:
+    """Parse a narration utterance into a goal and the token spans of its parts.
+
+    Args:
+        sentence: e.g. ``"I am placing the coca cola can on top of the book"``.
+        backend: ``"rule"`` (default, no model), ``"spacy"`` (dependency parse; needs the ``spacy``
+            extra), or ``"auto"`` (rule, then spaCy if installed when the rules fail).
+
+    Returns:
+        The parse; e.g. ``.goal == Goal("coca cola can", "on", "book")``.
+
+    Raises:
+        UnsupportedRelationError: the relation is recognised but unsupported ("under", "next to", ...).
+        ParseError: no subject, relation or object could be found; the message says which.
+        ValueError: unknown backend.
+    """
+    if backend == "rule":
+        return _parse_rule(sentence)
+    if backend == "spacy":
+        from narrated.language.spacy_backend import parse_spacy
+
+        return parse_spacy(sentence)
+    if backend == "auto":
+        try:
+            return _parse_rule(sentence)
+        except UnsupportedRelationError:
+            raise
+        except ParseError:
+            from narrated.language.spacy_backend import parse_spacy, spacy_available
+
+            if not spacy_available():
+                raise
+            return parse_spacy(sentence)
+    raise ValueError(f"unknown parser backend {backend!r}; choose one of {', '.join(BACKENDS)}")
+
+
+def parse_goal(sentence: str, backend: str = "rule") -> Goal:
+    """The goal of an utterance: ``parse(sentence, backend).goal``."""
+    return parse(sentence, backend).goal
+
+
+# ------------------------------------------------------------------------------------------ rule backend
+
+
+class _Words:
+    """The tokens of a sentence with disfluencies removed, remembering each word's token index."""
+
+    def __init__(self, sentence: str) -> None:
+        self.sentence = sentence
+        self.tokens = tokenize(sentence)
+        kept = [(i, t) for i, t in enumerate(self.tokens) if t not in lexicon.DISFLUENCIES]
+        self.index = [i for i, _ in kept]
+        self.words = [t for _, t in kept]
+
+    def span(self, start: int, end: int) -> Span:
+        """Token span of words ``[start, end)``."""
+        return (self.index[start], self.index[end - 1] + 1)
+
+    def phrase(self, start: int, end: int) -> str:
+        return " ".join(self.words[start:end])
+
+
+def _is_content(words: list[str], i: int, np_started: bool) -> bool:
+    word = words[i]
+    if word in lexicon.MODALS:
+        # "can" is a noun inside a phrase ("the coca cola can"), a modal before a verb or pronoun.
+        following = words[i + 1] if i + 1 < len(words) else ""
+        previous = words[i - 1] if i > 0 else ""
+        if word != "can" or following in lexicon.BASE_VERBS or following in lexicon.PRONOUNS:
+            return False
+        return np_started or previous in lexicon.DETERMINERS
+    return word not in lexicon.CLOSED and match_relation(words, i) is None
+
+
+def _noun_phrase_at(words: list[str], i: int, stop: int) -> int:
+    """End of the noun phrase starting at content word `i` (exclusive), not past `stop`."""
+    j = i
+    while j < stop:
+        if _is_content(words, j, np_started=j > i):
+            j += 1
+        elif words[j] == "of" and j > i and j + 1 < stop and _is_content(words, j + 1, np_started=True):
+            j += 2  # "a can of soup"
+        else:
+            break
+    return j
+
+
+def _first_noun_phrase(words: list[str], start: int, stop: int, strict: bool) -> tuple[int, int] | str:
+    """The first noun phrase naming a scene object in ``words[start:stop]``, or why there is none.
+
+    With `strict` only determiners and adverbs may come before it (the object right after a relation).
+    """
+    i = start
+    while i < stop:
+        word = words[i]
+        if _is_content(words, i, np_started=False):
+            end = _noun_phrase_at(words, i, stop)
+            following = words[end] if end < len(words) else ""
+            unknown_verb = (end - i == 1 and word.endswith("ing")) or following in lexicon.DETERMINERS
+            if words[end - 1] in lexicon.ABSTRACT_NOUNS or (unknown_verb and not strict):
+                i = end
+                continue
+            return i, end
+        if strict and (word in lexicon.PRONOUNS or word in lexicon.VERBS):
+            return f"the words after it ({' '.join(words[start:stop])!r}) name no object"
+        if strict and match_relation(words, i) is not None:
+            break
+        i += 1
+    return "no noun phrase"
+
+
+def _parse_rule(sentence: str) -> ParsedGoal:
+    text = _Words(sentence)
+    words = text.words
+    if not words:
+        raise ParseError(sentence, "it has no words")
+    matches = find_relations(words)
+    attempts = [_containment(text, matches)]
+    for number, match in enumerate(matches):
+        following = matches[number + 1].start if number + 1 < len(matches) else len(words)
+        attempts.append(_subject_relation_object(text, match, following))
+    reasons = []
+    for attempt in attempts:
+        if isinstance(attempt, str):
+            reasons.append(attempt)
+            continue
+        subject, match, obj = attempt
+        if not match.supported:
+            raise UnsupportedRelationError(sentence, match.name)
+        return ParsedGoal(
+            goal=Goal(text.phrase(*subject), match.relation, text.phrase(*obj)),
+            tokens=tuple(text.tokens),
+            subject_span=text.span(*subject),
+            relation_span=text.span(match.start, match.end),
+            object_span=text.span(*obj),
+            backend="rule",
+        )
+    if not matches:
+        raise ParseError(
+            sentence, f"it names no spatial relation (say one of: {', '.join(RELATIONS)}, or a synonym)"
+        )
+    raise ParseError(sentence, "; ".join(reason for reason in reasons if reason))
+
+
+def _subject_relation_object(text: _Words, match: RelationMatch, following: int):
+    """Subject before the relation and object after it; or, for a fronted relation, the reverse."""
+    words = text.words
+    name = " ".join(words[match.start : match.end])
+    obj = _first_noun_phrase(words, match.end, following, strict=True)
+    if isinstance(obj, str):
+        return f"{name!r}: {obj}"
+    subject = _first_noun_phrase(words, 0, match.start, strict=False)
+    if isinstance(subject, str):
+        # "into the bowl goes the orange": the subject comes after the object.
+        fronted = all(word in lexicon.ADVERBS for word in words[: match.start])
+        subject = _first_noun_phrase(words, obj[1], len(words), strict=False) if fronted else subject
+        if isinstance(subject, str):
+            return f"{name!r}: nothing before it names the object that moves"
+    return subject, match, obj
+
+
+def _containment(text: _Words, matches: list[RelationMatch]):
+    """"the bowl (now) holds the orange" → orange in bowl; "the book has the can on it" → can on book."""
+    words = text.words
+    for i, word in enumerate(words):
+        if word not in CONTAINMENT_VERBS and word not in POSSESSION_VERBS:
+            continue
+        container = _first_noun_phrase(words, 0, i, strict=False)
+        if isinstance(container, str):
+            continue
+        contents = _first_noun_phrase(words, i + 1, len(words), strict=True)
+        if isinstance(contents, str):
+            continue
+        trailing = [m for m in matches if m.start == contents[1]]
+        rest = words[trailing[0].end :] if trailing else words[contents[1] :]
+        if any(w not in lexicon.ADVERBS and w not in {"it", "them", "itself"} for w in rest):
+            continue
+        if trailing:
+            relation = trailing[0]
+        elif word in CONTAINMENT_VERBS:
+            relation = RelationMatch(i, i + 1, "in", "in")
+        else:
+            continue
+        return contents, relation, container
+    return ""
