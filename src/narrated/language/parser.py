@@ -57,7 +57,8 @@ class UnsupportedRelationError(ParseError):
     def __init__(self, sentence: str, relation: str) -> None:
         self.relation = relation
         super().__init__(
-            sentence, f"the relation {relation!r} is not supported; supported relations are {', '.join(RELATIONS)}"
+            sentence,
+            f"the relation {relation!r} is not supported; supported relations are {', '.join(RELATIONS)}",
         )
 
 
@@ -251,7 +252,7 @@ def _subject_relation_object(text: _Words, match: RelationMatch, following: int)
 
 
 def _containment(text: _Words, matches: list[RelationMatch]):
-    """"the bowl (now) holds the orange" → orange in bowl; "the book has the can on it" → can on book."""
+    """ "the bowl (now) holds the orange" → orange in bowl; "the book has the can on it" → can on book."""
     words = text.words
     for i, word in enumerate(words):
         if word not in CONTAINMENT_VERBS and word not in POSSESSION_VERBS:

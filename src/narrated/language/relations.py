@@ -25,24 +25,67 @@ def _side_phrases(side: str) -> list[str]:
 SUPPORTED_PHRASES: dict[str, str] = {
     **{
         phrase: "in"
-        for phrase in ("in", "inside", "inside of", "into", "in to", "within", "held by", "contained by",
-                       "in the inside of", "down into", "down in")
+        for phrase in (
+            "in",
+            "inside",
+            "inside of",
+            "into",
+            "in to",
+            "within",
+            "held by",
+            "contained by",
+            "in the inside of",
+            "down into",
+            "down in",
+        )
     },
     **{
         phrase: "on"
-        for phrase in ("on", "onto", "on to", "upon", "atop", "on top of", "on the top of", "on top",
-                       "up on", "up onto", "down on", "down onto", "on the surface of")
+        for phrase in (
+            "on",
+            "onto",
+            "on to",
+            "upon",
+            "atop",
+            "on top of",
+            "on the top of",
+            "on top",
+            "up on",
+            "up onto",
+            "down on",
+            "down onto",
+            "on the surface of",
+        )
     },
     **{
         phrase: "behind"
-        for phrase in ("behind", "in back of", "at the back of", "to the back of", "in the back of",
-                       "at the rear of", "to the rear of", "round the back of", "around the back of",
-                       "on the back side of", "just behind", "right behind")
+        for phrase in (
+            "behind",
+            "in back of",
+            "at the back of",
+            "to the back of",
+            "in the back of",
+            "at the rear of",
+            "to the rear of",
+            "round the back of",
+            "around the back of",
+            "on the back side of",
+            "just behind",
+            "right behind",
+        )
     },
     **{
         phrase: "in front of"
-        for phrase in ("in front of", "to the front of", "at the front of", "on the front side of",
-                       "just in front of", "right in front of", "out in front of", "ahead of")
+        for phrase in (
+            "in front of",
+            "to the front of",
+            "at the front of",
+            "on the front side of",
+            "just in front of",
+            "right in front of",
+            "out in front of",
+            "ahead of",
+        )
     },
     **{phrase: "left of" for phrase in _side_phrases("left")},
     **{phrase: "right of" for phrase in _side_phrases("right")},
@@ -52,13 +95,34 @@ SUPPORTED_PHRASES: dict[str, str] = {
 UNSUPPORTED_PHRASES: dict[str, str] = {
     **{p: "under" for p in ("under", "underneath", "beneath", "underneath of", "below", "down below")},
     **{p: "above" for p in ("above", "over", "on top and above", "up above", "hovering over")},
-    **{p: "next to" for p in ("next to", "beside", "besides", "alongside", "alongside of", "by the side of",
-                              "right next to", "just next to", "adjacent to")},
+    **{
+        p: "next to"
+        for p in (
+            "next to",
+            "beside",
+            "besides",
+            "alongside",
+            "alongside of",
+            "by the side of",
+            "right next to",
+            "just next to",
+            "adjacent to",
+        )
+    },
     **{p: "on the side of" for p in ("on the side of", "at the side of", "to the side of")},
     **{p: "near" for p in ("near", "near to", "nearby", "close to", "close by", "closer to", "right by")},
     **{p: "between" for p in ("between", "in between", "in the middle of", "among", "amongst")},
-    **{p: "opposite" for p in ("opposite", "opposite to", "opposite of", "across from",
-                               "on the other side of", "on the far side of")},
+    **{
+        p: "opposite"
+        for p in (
+            "opposite",
+            "opposite to",
+            "opposite of",
+            "across from",
+            "on the other side of",
+            "on the far side of",
+        )
+    },
     **{p: "against" for p in ("against", "leaning against", "up against")},
     **{p: "around" for p in ("around", "surrounding")},
     **{p: "outside" for p in ("outside", "outside of", "out of")},
@@ -127,8 +191,10 @@ def match_relation(tokens: list[str], start: int) -> RelationMatch | None:
 def _is_place(tokens: list[str], index: int) -> bool:
     if index < len(tokens) and tokens[index] == "the":
         index += 1
-    return index < len(tokens) and tokens[index] in _PLACE_WORDS and (
-        index + 1 >= len(tokens) or tokens[index + 1] not in {"of", "side", "hand"}
+    return (
+        index < len(tokens)
+        and tokens[index] in _PLACE_WORDS
+        and (index + 1 >= len(tokens) or tokens[index + 1] not in {"of", "side", "hand"})
     )
 
 

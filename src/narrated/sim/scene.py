@@ -286,7 +286,7 @@ class TabletopScene:
             joints = p.calculateInverseKinematics(
                 self.robot, END_EFFECTOR_LINK, target, orientation, maxNumIterations=50, physicsClientId=cid
             )
-            for joint, value in zip(ARM_JOINTS, joints[: len(ARM_JOINTS)]):
+            for joint, value in zip(ARM_JOINTS, joints[: len(ARM_JOINTS)], strict=True):
                 p.resetJointState(self.robot, joint, value, physicsClientId=cid)
         if self._held is not None:
             self._follow_gripper()
