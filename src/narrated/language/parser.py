@@ -188,10 +188,18 @@ def _first_noun_phrase(words: list[str], start: int, stop: int, strict: bool) ->
         if _is_content(words, i, np_started=False):
             end = _noun_phrase_at(words, i, stop)
             following = words[end] if end < len(words) else ""
-            unknown_verb = (end - i == 1 and word.endswith("ing")) or following in lexicon.DETERMINERS
+            # A content word that no determiner opens and a determiner or pronoun follows is most likely
+            # a verb missing from the lexicon ("I'm chucking the ball ...").
+            unknown_verb = (i == 0 or words[i - 1] not in lexicon.DETERMINERS) and (
+                (end - i == 1 and word.endswith("ing"))
+                or following in lexicon.DETERMINERS
+                or following in lexicon.PRONOUNS
+            )
             if words[end - 1] in lexicon.ABSTRACT_NOUNS or (unknown_verb and not strict):
                 i = end
                 continue
+            if word == "one" and end - i > 1:  # "one orange"
+                i += 1
             return i, end
         if strict and (word in lexicon.PRONOUNS or word in lexicon.VERBS):
             return f"the words after it ({' '.join(words[start:stop])!r}) name no object"
@@ -228,9 +236,7 @@ def _parse_rule(sentence: str) -> ParsedGoal:
             backend="rule",
         )
     if not matches:
-        raise ParseError(
-            sentence, f"it names no spatial relation (say one of: {', '.join(RELATIONS)}, or a synonym)"
-        )
+        raise ParseError(sentence, f"it names no spatial relation (say one of: {', '.join(RELATIONS)}, or a synonym)")
     raise ParseError(sentence, "; ".join(reason for reason in reasons if reason))
 
 
@@ -265,7 +271,7 @@ def _containment(text: _Words, matches: list[RelationMatch]):
             continue
         trailing = [m for m in matches if m.start == contents[1]]
         rest = words[trailing[0].end :] if trailing else words[contents[1] :]
-        if any(w not in lexicon.ADVERBS and w not in {"it", "them", "itself"} for w in rest):
+        if any(w not in lexicon.ADVERBS and w not in lexicon.PRONOUNS for w in rest):
             continue
         if trailing:
             relation = trailing[0]

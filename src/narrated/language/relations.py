@@ -35,8 +35,6 @@ SUPPORTED_PHRASES: dict[str, str] = {
             "held by",
             "contained by",
             "in the inside of",
-            "down into",
-            "down in",
         )
     },
     **{
@@ -50,10 +48,6 @@ SUPPORTED_PHRASES: dict[str, str] = {
             "on top of",
             "on the top of",
             "on top",
-            "up on",
-            "up onto",
-            "down on",
-            "down onto",
             "on the surface of",
         )
     },
