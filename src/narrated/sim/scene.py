@@ -39,6 +39,8 @@ class SceneObject:
     handle: int
     spec: AssetSpec
     color: str
+    size: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Extents (m) of its AABB at yaw 0."""
 
     @property
     def name(self) -> str:
@@ -147,7 +149,9 @@ class TabletopScene:
             p.changeVisualShape(handle, link, rgbaColor=COLORS[color], textureUniqueId=-1, physicsClientId=cid)
         p.changeDynamics(handle, -1, lateralFriction=0.8, rollingFriction=0.001, spinningFriction=0.001,
                          physicsClientId=cid)
-        self.objects[handle] = SceneObject(handle, spec, color)
+        low, high = p.getAABB(handle, physicsClientId=cid)
+        size = tuple(float(top - bottom) for bottom, top in zip(low, high, strict=True))
+        self.objects[handle] = SceneObject(handle, spec, color, size)
         self.place(handle, position, yaw)
         return handle
 
@@ -309,7 +313,7 @@ class TabletopScene:
         if self.robot is not None:
             self.move_gripper(np.asarray(position) - (self._held[1] if self._held else 0.0))
         else:
-            self.place(handle, tuple(position), self._yaw(handle))
+            self.place(handle, tuple(position), self.yaw(handle))
 
     def release(self) -> None:
         """Let go of the held object (it falls under physics from where it is)."""
@@ -333,7 +337,8 @@ class TabletopScene:
                                                 physicsClientId=self.client)
         self._p.resetBaseVelocity(handle, (0, 0, 0), (0, 0, 0), physicsClientId=self.client)
 
-    def _yaw(self, handle: int) -> float:
+    def yaw(self, handle: int) -> float:
+        """A body's rotation about +z (rad)."""
         return self._p.getEulerFromQuaternion(self.pose(handle)[1], physicsClientId=self.client)[2]
 
     # ------------------------------------------------------------------------------------------ camera

@@ -51,7 +51,7 @@ class TeacherConfig:
         lower_frames: frames to lower it.
         settle_frames: frames of free physics after the release.
         retreat_frames: frames for the arm to go back to rest.
-        max_plan_attempts: target placements tried before a demonstration is dropped.
+        max_plan_attempts: target placements tried per relation before the next relation is tried.
     """
 
     fps: float = 10.0
@@ -67,7 +67,7 @@ class TeacherConfig:
     lower_frames: int = 3
     settle_frames: int = 5
     retreat_frames: int = 4
-    max_plan_attempts: int = 12
+    max_plan_attempts: int = 8
 
 
 @dataclass
@@ -118,9 +118,19 @@ class Frame:
     gt_relations: tuple[str, ...] = ()
 
 
-def allowed_relations(reference: AssetSpec) -> tuple[str, ...]:
-    """The relations the teacher demonstrates with a reference asset."""
+def fits_inside(subject_size, container: AssetSpec, slack: float = 0.004) -> bool:
+    """Whether an object of local extents `subject_size` fits in a container when aligned with it."""
+    inner_x, inner_y, _ = container.dims
+    if container.primitive == "ring":
+        return float(np.hypot(subject_size[0], subject_size[1])) / 2 <= inner_x - slack / 2
+    return subject_size[0] <= 2 * inner_x - slack and subject_size[1] <= 2 * inner_y - slack
+
+
+def allowed_relations(reference: AssetSpec, subject_size=None) -> tuple[str, ...]:
+    """The relations the teacher demonstrates with a reference asset (and a subject of that size)."""
     if reference.is_container:
+        if subject_size is not None and not fits_inside(subject_size, reference):
+            return DIRECTIONAL
         return ("in", *DIRECTIONAL)
     if reference.flat_top:
         return ("on", *DIRECTIONAL)
@@ -221,25 +231,33 @@ class Teacher:
         scene, (subject, reference) = self.scene, pair
         spec = scene.objects[reference].spec
         now = scene.relations(subject, reference)
-        candidates = [r for r in allowed_relations(spec) if r not in now]
+        candidates = [r for r in allowed_relations(spec, scene.objects[subject].size) if r not in now]
         weights = np.array([3.0 if r in ("in", "on") else 1.0 for r in candidates])
-        relation = candidates[int(rng.choice(len(candidates), p=weights / weights.sum()))]
+        # Relations in a weighted random order: one that the layout makes impossible (behind a
+        # reference at the far edge) gives way to the next instead of dropping the demonstration.
+        order = rng.choice(len(candidates), size=len(candidates), replace=False, p=weights / weights.sum())
         p, cid = scene._p, scene.client
-        for attempt in range(1, self.config.max_plan_attempts + 1):
-            target = self._sample_target(subject, reference, relation, rng)
-            if target is None:
-                continue
-            state = p.saveState(physicsClientId=cid)
-            before = {h: scene.centre(h) for h in scene.objects if h != subject}
-            scene.place(subject, target, yaw=float(rng.uniform(-np.pi, np.pi)))
-            scene.settle()
-            ok = relation in scene.relations(subject, reference) and all(
-                np.linalg.norm(scene.centre(h) - c) < 0.01 for h, c in before.items()
-            )
-            p.restoreState(stateId=state, physicsClientId=cid)
-            p.removeState(state, physicsClientId=cid)
-            if ok:
-                return relation, target, attempt
+        attempts = 0
+        for relation in (candidates[i] for i in order):
+            for _ in range(self.config.max_plan_attempts):
+                attempts += 1
+                target = self._sample_target(subject, reference, relation, rng)
+                if target is None:
+                    continue
+                yaw = float(rng.uniform(-np.pi, np.pi))
+                if relation == "in":  # aligned with the container, so that it fits
+                    yaw = scene.yaw(reference) + float(rng.integers(4)) * np.pi / 2
+                state = p.saveState(physicsClientId=cid)
+                before = {h: scene.centre(h) for h in scene.objects if h != subject}
+                scene.place(subject, target, yaw=yaw)
+                scene.settle()
+                ok = relation in scene.relations(subject, reference) and all(
+                    np.linalg.norm(scene.centre(h) - c) < 0.01 for h, c in before.items()
+                )
+                p.restoreState(stateId=state, physicsClientId=cid)
+                p.removeState(state, physicsClientId=cid)
+                if ok:
+                    return relation, target, yaw, attempts
         return None
 
     def _sample_target(self, subject: int, reference: int, relation: str, rng: np.random.Generator):
@@ -272,7 +290,7 @@ class Teacher:
 
     # ------------------------------------------------------------------------------------------ on camera
 
-    def _demonstrate(self, pair, relation: str, target, attempts: int, rng: np.random.Generator):
+    def _demonstrate(self, pair, relation: str, target, yaw: float, attempts: int, rng: np.random.Generator):
         scene, config = self.scene, self.config
         subject, reference = pair
         objects = scene.objects
@@ -296,7 +314,7 @@ class Teacher:
         scene.grasp(subject)
         lifted = np.array([top[0], top[1], CARRY_HEIGHT])
         yield from self._move(top, lifted, config.lift_frames)
-        yield from self._move(lifted, above_target, config.carry_frames)
+        yield from self._move(lifted, above_target, config.carry_frames, turn=(subject, scene.yaw(subject), yaw))
         held_offset = scene.centre(subject) - scene.gripper_position()
         yield from self._move(above_target, np.asarray(target) - held_offset, config.lower_frames)
         scene.release()
@@ -309,12 +327,17 @@ class Teacher:
         demo.end_frame = self._frame_index - 1
         demo.success = relation in scene.relations(subject, reference)
 
-    def _move(self, start, end, frames: int):
+    def _move(self, start, end, frames: int, turn: tuple[int, float, float] | None = None):
+        """Move the gripper from `start` to `end` over `frames` frames; `turn` = (held, yaw from, yaw to)."""
         start, end = np.asarray(start, float), np.asarray(end, float)
         for step in range(1, frames + 1):
             t = step / frames
             smooth = t * t * (3 - 2 * t)
             self.scene.move_gripper(start + (end - start) * smooth)
+            if turn is not None:
+                handle, yaw_from, yaw_to = turn
+                turned = yaw_from + (np.angle(np.exp(1j * (yaw_to - yaw_from)))) * smooth
+                self.scene.place(handle, tuple(self.scene.centre(handle)), float(turned))
             yield self._frame()
 
     def _hold(self, frames: int):

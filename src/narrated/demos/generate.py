@@ -1,0 +1,297 @@
+"""`narrated generate`: simulate a dataset of narrated visual demonstrations (NVD).
+
+Video ``k`` of a dataset made with ``--seed S`` is performed from seed ``S + k`` (its id is
+``video_<S+k>``). Training datasets use seeds below `EVAL_SEED_BASE`; evaluation data (benchmarks,
+test episodes) is drawn from seeds at or above it, so the two never share a scene.
+
+Resumable: each video's files are written atomically and its episode record (``meta/episodes/<id>.json``)
+last, so a video with a record is finished and skipped on a second run, and one without is redone.
+The dataset-wide ``meta/episodes.jsonl``, ``frames.parquet`` and ``meta/info.json`` are assembled at
+the end.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import tempfile
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+EVAL_SEED_BASE = 1_000_000
+
+
+@dataclass(frozen=True)
+class Config:
+    """Simulate narrated demonstration videos into a dataset folder."""
+
+    out: Path = Path("data/nvd")
+    """The dataset folder to write (created; a partly written one is resumed)."""
+    videos: int = 14
+    """How many videos (each with 14-30 demonstrations); the paper fine-tunes on 14."""
+    seed: int = 0
+    """Seed of the first video; video k uses seed + k."""
+    audio: bool = False
+    """Speak the narration with espeak-ng into audio/<id>.wav and mux it into the mp4."""
+    image_size: int = 128
+    """Width and height of the rendered frames, in pixels."""
+    workers: int = 1
+    """Processes, each with its own physics client."""
+    split: str = "seen"
+    """Which assets to use: "seen" (training) or "unseen" (held out)."""
+    fps: float = 10.0
+    """Frames per second of the videos."""
+    min_demos: int = 14
+    """Fewest demonstrations per video."""
+    max_demos: int = 30
+    """Most demonstrations per video."""
+
+
+def run(config: Config) -> None:
+    """Generate the dataset and print a summary."""
+    from rich.console import Console
+
+    summary = generate_dataset(config)
+    Console().print(
+        f"[bold]{config.out}[/]: {summary['videos']} videos, {summary['demonstrations']} demonstrations, "
+        f"{summary['frames']} frames; {summary['success_rate']:.1%} end in the narrated relation "
+        f"({summary['failed']} failed, {summary['dropped']} dropped after re-planning, "
+        f"{summary['replanned']} re-planned); {summary['skipped']} videos already done"
+    )
+
+
+def generate_dataset(config: Config, progress: bool = True) -> dict[str, Any]:
+    """Generate (or finish) a dataset folder; returns counts and the success rate of the teacher."""
+    from tqdm import tqdm
+
+    from narrated.demos.format import write_info
+
+    if config.split not in ("seen", "unseen"):
+        raise ValueError(f"split must be 'seen' or 'unseen', not {config.split!r}")
+    if config.videos < 1:
+        raise ValueError("--videos must be at least 1")
+    if config.audio and shutil.which("espeak-ng") is None:
+        raise RuntimeError("--audio needs espeak-ng: install it (Debian: apt-get install espeak-ng)")
+    root = Path(config.out)
+    (root / "meta" / "episodes").mkdir(parents=True, exist_ok=True)
+    seeds = [config.seed + k for k in range(config.videos)]
+    todo = [s for s in seeds if not _is_done(root, video_id(s), config.audio)]
+    jobs = [(config, root, s) for s in todo]
+    if config.workers > 1 and len(jobs) > 1:
+        import multiprocessing
+
+        with multiprocessing.get_context("spawn").Pool(config.workers) as pool:
+            for _ in tqdm(pool.imap_unordered(_worker_job, jobs), total=len(jobs), desc="videos",
+                          disable=not progress):
+                pass
+    else:
+        for job in tqdm(jobs, desc="videos", disable=not progress):
+            _worker_job(job)
+    episodes = [json.loads((root / "meta" / "episodes" / f"{video_id(s)}.json").read_text()) for s in seeds]
+    _assemble(root, episodes)
+    write_info(root, _info(config))
+    demos = [d for e in episodes for d in e["gt_demos"]]
+    successes = sum(d["success"] for d in demos)
+    return {
+        "videos": len(episodes),
+        "demonstrations": len(demos),
+        "frames": sum(e["n_frames"] for e in episodes),
+        "success_rate": successes / max(1, len(demos)),
+        "failed": len(demos) - successes,
+        "dropped": sum(e["dropped_demos"] for e in episodes),
+        "replanned": sum(d["plan_attempts"] > 1 for d in demos),
+        "skipped": len(seeds) - len(todo),
+    }
+
+
+def video_id(seed: int) -> str:
+    """The id of the video performed from `seed`."""
+    return f"video_{seed:07d}"
+
+
+def _is_done(root: Path, vid: str, audio: bool) -> bool:
+    needed = [
+        root / "meta" / "episodes" / f"{vid}.json",
+        root / "videos" / f"{vid}.mp4",
+        root / "narration" / f"{vid}.vtt",
+        root / "frames" / f"{vid}.parquet",
+    ]
+    if audio:
+        needed.append(root / "audio" / f"{vid}.wav")
+    return all(p.is_file() for p in needed)
+
+
+def _worker_job(job) -> None:
+    config, root, seed = job
+    from narrated.sim import TabletopScene
+
+    # A fresh physics client per video: body ids and physics then depend on the seed alone, not on
+    # which worker ran which videos before, so resumed and parallel runs give the same files.
+    with TabletopScene(image_size=(config.image_size, config.image_size), seed=seed) as scene:
+        write_video_record(scene, config, root, seed)
+
+
+def _teacher_config(config: Config):
+    from narrated.sim.teacher import TeacherConfig
+
+    return TeacherConfig(fps=config.fps, demos=(config.min_demos, config.max_demos), split=config.split)
+
+
+def write_video_record(scene, config: Config, root: Path, seed: int) -> dict[str, Any]:
+    """Perform one video in `scene` and write its mp4, WebVTT, frame table (and audio), then its record."""
+    import numpy as np
+
+    from narrated.demos.format import Cue, write_json, write_table, write_video, write_vtt
+    from narrated.sim.teacher import Teacher
+
+    vid = video_id(seed)
+    teacher = Teacher(scene, _teacher_config(config))
+    rng = np.random.default_rng(seed)
+    frames = []
+    rows = []
+    for frame in teacher.perform(rng):
+        frames.append(frame.rgb)
+        rows.append(frame)
+    fps = config.fps
+    cues = [Cue(d.start_frame / fps, (d.end_frame + 1) / fps, d.utterance) for d in teacher.demonstrations]
+    write_vtt(root / "narration" / f"{vid}.vtt", cues)
+    audio_path = None
+    if config.audio:
+        audio_path = root / "audio" / f"{vid}.wav"
+        speak_cues(cues, len(frames) / fps, audio_path, seed)
+    write_video(root / "videos" / f"{vid}.mp4", frames, fps, audio_path=audio_path)
+    write_table(root / "frames" / f"{vid}.parquet", _frame_table(vid, rows, scene, fps))
+    objects = [
+        {"object_id": h, "name": o.name, "color": o.color, "label": o.label, "kind": o.spec.kind}
+        for h, o in scene.objects.items()
+    ]
+    record = {
+        "video_id": vid,
+        "seed": seed,
+        "n_frames": len(frames),
+        "fps": fps,
+        "objects": objects,
+        "dropped_demos": teacher.dropped,
+        "gt_demos": [asdict(d) for d in teacher.demonstrations],
+    }
+    write_json(root / "meta" / "episodes" / f"{vid}.json", record)
+    return record
+
+
+def _frame_table(vid: str, frames, scene, fps: float):
+    import pyarrow as pa
+
+    from narrated.demos.format import box_struct_type
+
+    labels = {h: o.label for h, o in scene.objects.items()}
+    pose_fields = ("x", "y", "z", "qx", "qy", "qz", "qw")
+    pose_type = pa.struct([("object_id", pa.int32())] + [(k, pa.float32()) for k in pose_fields])
+    columns = {
+        "video_id": pa.array([vid] * len(frames), pa.string()),
+        "frame_index": pa.array([f.index for f in frames], pa.int32()),
+        "time": pa.array([f.index / fps for f in frames], pa.float32()),
+        "boxes": pa.array(
+            [
+                [{"object_id": h, "label": labels[h], "x1": b[0], "y1": b[1], "x2": b[2], "y2": b[3]}
+                 for h, b in sorted(f.boxes.items())]
+                for f in frames
+            ],
+            pa.list_(box_struct_type()),
+        ),
+        "gt_demo_index": pa.array([f.demo_index for f in frames], pa.int32()),
+        "gt_poses": pa.array(
+            [
+                [dict(zip(("object_id", "x", "y", "z", "qx", "qy", "qz", "qw"), (h, *pose), strict=True))
+                 for h, pose in sorted(f.gt_poses.items())]
+                for f in frames
+            ],
+            pa.list_(pose_type),
+        ),
+        "gt_relations": pa.array([list(f.gt_relations) for f in frames], pa.list_(pa.string())),
+    }
+    return pa.table(columns)
+
+
+def _assemble(root: Path, episodes: list[dict[str, Any]]) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from narrated.demos.format import atomic_path, write_table
+
+    with atomic_path(root / "meta" / "episodes.jsonl") as tmp:
+        tmp.write_text("".join(json.dumps(e, sort_keys=True) + "\n" for e in episodes), encoding="utf-8")
+    tables = [pq.read_table(root / "frames" / f"{e['video_id']}.parquet") for e in episodes]
+    write_table(root / "frames.parquet", pa.concat_tables(tables))
+
+
+def _info(config: Config) -> dict[str, Any]:
+    from narrated import __version__
+    from narrated.sim.camera import Camera
+
+    camera = Camera(config.image_size, config.image_size)
+    return {
+        "generator": "narrated generate",
+        "narrated_version": __version__,
+        "fps": config.fps,
+        "image_size": [config.image_size, config.image_size],
+        "camera": {
+            "eye": list(camera.eye),
+            "target": list(camera.target),
+            "up": list(camera.up),
+            "fov_deg": camera.fov,
+            "intrinsics": camera.intrinsics.tolist(),
+        },
+        "config": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(config).items() if k != "workers"},
+        "teacher": asdict(_teacher_config(config)),
+        "seed": config.seed,
+        "split": config.split,
+        "has_audio": config.audio,
+        "has_ground_truth": True,
+    }
+
+
+def speak_cues(cues, duration: float, path: Path, seed: int, rate: int = 16000) -> None:
+    """Speak each cue with espeak-ng and lay the speech at the cue's start time into one mono wav."""
+    import wave
+
+    import numpy as np
+
+    from narrated.demos.format import atomic_path
+
+    track = np.zeros(int(np.ceil(duration * rate)) + 1, dtype=np.int16)
+    voices = ("en-us", "en-gb", "en-us+m3")
+    with tempfile.TemporaryDirectory() as scratch:
+        for index, cue in enumerate(cues):
+            clip_path = Path(scratch) / f"{index}.wav"
+            voice = voices[(seed + index) % len(voices)]
+            subprocess.run(
+                ["espeak-ng", "-v", voice, "-s", "165", "-w", str(clip_path), cue.text],
+                check=True, capture_output=True,
+            )
+            speech = _read_wav_mono(clip_path, rate)
+            start = int(cue.start * rate)
+            end = min(len(track), start + len(speech))
+            track[start:end] = speech[: end - start]
+    with atomic_path(path) as tmp, wave.open(str(tmp), "wb") as out:
+        out.setnchannels(1)
+        out.setsampwidth(2)
+        out.setframerate(rate)
+        out.writeframes(track.tobytes())
+
+
+def _read_wav_mono(path: Path, rate: int):
+    import wave
+
+    import numpy as np
+
+    with wave.open(str(path), "rb") as clip:
+        data = np.frombuffer(clip.readframes(clip.getnframes()), dtype=np.int16)
+        source_rate = clip.getframerate()
+        if clip.getnchannels() > 1:
+            data = data.reshape(-1, clip.getnchannels())[:, 0]
+    if source_rate != rate:
+        positions = np.linspace(0, len(data) - 1, int(len(data) * rate / source_rate))
+        data = np.interp(positions, np.arange(len(data)), data.astype(np.float32)).astype(np.int16)
+    return data
