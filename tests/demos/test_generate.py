@@ -26,7 +26,8 @@ def test_round_trip(tiny_dataset_factory):
             assert cue.text == demo["utterance"] and demo["success"]
     table = data.frames()
     assert {"video_id", "frame_index", "time", "boxes"} <= set(table.column_names)
-    assert all(name.startswith("gt_") for name in set(table.column_names) - {"video_id", "frame_index", "time", "boxes"})
+    plain = {"video_id", "frame_index", "time", "boxes"}
+    assert all(name.startswith("gt_") for name in set(table.column_names) - plain)
     boxes = table["boxes"][0].as_py()
     assert boxes and {"object_id", "label", "x1", "y1", "x2", "y2"} <= set(boxes[0])
 
