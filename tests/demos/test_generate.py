@@ -117,3 +117,10 @@ def test_audio_is_spoken_and_muxed(tmp_path):
         capture_output=True, text=True,
     )
     assert "Audio:" in probe.stderr
+
+
+def test_workers_give_the_same_dataset(tmp_path, tiny_dataset_factory):
+    config = Config(out=tmp_path / "w", videos=2, seed=0, min_demos=3, max_demos=3, image_size=64, workers=2)
+    generate_dataset(config, progress=False)
+    first = tiny_dataset_factory()
+    assert pq.read_table(tmp_path / "w" / "frames.parquet").equals(pq.read_table(first / "frames.parquet"))
