@@ -1,0 +1,176 @@
+"""Speech recognition accuracy on narrations spoken by espeak-ng: word error rate and boundary error.
+
+Narration scripts come from the simulator's narrator (`narrated.sim.narration.narrate`, the generator's
+templates and catalogue), one utterance per demonstration, each demonstration lasting a random 3.5-6.5 s
+(the true cue runs from one utterance's start to the next's, as in the generator's WebVTT). Each script is
+spoken into one wav with the generator's own `speak_cues` (espeak-ng, the voices ``narrated generate
+--audio`` uses), then recognised with `narrated.demos.asr` and cut into utterances exactly as ``narrated
+ingest --asr`` does (sentence ends and pauses, then each utterance stretched to the next one's start).
+
+Measured:
+
+* WER: word-level edit distance between the recognised and the true narration, over `tokenize` words
+  (lowercase, punctuation dropped, no other normalisation), summed over scripts, divided by the number
+  of true words.
+* Boundary error: for each true cue start (a demonstration boundary), the distance to the nearest
+  recognised utterance start; the median over all cues. Also how many scripts got exactly as many
+  utterances as cues.
+* Goal accuracy through ASR: the rule parser's goal of each recognised utterance (matched to the true
+  cue by time) equal to the goal of the true utterance.
+
+Usage::
+
+    python benchmarks/asr_accuracy.py [--scripts 6] [--utterances 10] [--model bundled]
+        [--prompt none|default|catalogue] [--no-vad]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from narrated.demos.asr import BUNDLED, DEFAULT_PROMPT, transcribe
+from narrated.demos.format import Cue
+from narrated.demos.transcripts import DEFAULT_PAUSE, extend_cues
+from narrated.language import ParseError, parse_goal, tokenize
+
+
+def narration_script(rng: np.random.Generator, utterances: int) -> tuple[list[Cue], float]:
+    """Cues of one narrated video (utterances from the simulator's narrator) and its duration."""
+    from narrated.sim.assets import catalogue
+    from narrated.sim.narration import narrate
+    from narrated.sim.teacher import TeacherConfig
+
+    objects, containers = catalogue(kind="object", split="seen"), catalogue(kind="container", split="seen")
+    colors = ("red", "green", "blue", "yellow", "orange", "purple", "white", "black")
+    relations = ("in", "on", "behind", "in front of", "left of", "right of")
+    cues, start = [], float(rng.uniform(0.3, 1.0))
+    for _ in range(utterances):
+        relation = relations[int(rng.integers(len(relations)))]
+        subject = objects[int(rng.integers(len(objects)))]
+        pool = [c for c in containers] if relation == "in" else [o for o in objects + containers if o != subject]
+        if relation == "on":
+            pool = [o for o in pool if o.flat_top] or pool
+        reference = pool[int(rng.integers(len(pool)))]
+        color = lambda: colors[int(rng.integers(len(colors)))]  # noqa: E731
+        text = narrate(relation, (subject, color()), (reference, color()), rng, TeacherConfig().say_color)
+        length = float(rng.uniform(3.5, 6.5))
+        cues.append(Cue(start, start + length, text))
+        start += length
+    return cues, start + 0.5
+
+
+def word_errors(reference: list[str], hypothesis: list[str]) -> int:
+    """Word-level Levenshtein distance (substitutions + deletions + insertions)."""
+    previous = list(range(len(hypothesis) + 1))
+    for i, ref_word in enumerate(reference, start=1):
+        current = [i] + [0] * len(hypothesis)
+        for j, hyp_word in enumerate(hypothesis, start=1):
+            current[j] = min(previous[j] + 1, current[j - 1] + 1, previous[j - 1] + (ref_word != hyp_word))
+        previous = current
+    return previous[-1]
+
+
+def goal_or_none(text: str):
+    try:
+        return parse_goal(text)
+    except ParseError:
+        return None
+
+
+def prompt_text(kind: str) -> str | None:
+    """The decoder prompt: none, the default one of `narrated.demos.asr`, or that plus the catalogue's names."""
+    if kind == "none":
+        return None
+    if kind == "default":
+        return DEFAULT_PROMPT
+    from narrated.sim.assets import catalogue
+
+    names = sorted({name for spec in catalogue() for name in spec.names})
+    return f"{DEFAULT_PROMPT} Objects: {', '.join(names)}."
+
+
+def measure_script(cues: list[Cue], duration: float, wav: Path, args: argparse.Namespace) -> dict:
+    """Recognise one spoken script and compare it with its cues."""
+    started = time.perf_counter()
+    options = {"cpu_threads": args.threads, "initial_prompt": prompt_text(args.prompt), "vad": not args.no_vad}
+    recognised = transcribe(wav, model=args.model, pause=args.pause, **options)
+    seconds = time.perf_counter() - started
+    recognised = extend_cues(recognised, duration) if recognised else []
+    truth_words = [w for cue in cues for w in tokenize(cue.text)]
+    heard_words = [w for cue in recognised for w in tokenize(cue.text)]
+    boundaries, goals = [], []
+    for cue in cues:
+        if recognised:
+            boundaries.append(min(abs(r.start - cue.start) for r in recognised))
+        overlap = [(min(r.end, cue.end) - max(r.start, cue.start), r) for r in recognised]
+        best = max(overlap, key=lambda pair: pair[0], default=(0.0, None))[1]
+        truth_goal = goal_or_none(cue.text)
+        if truth_goal is not None:
+            goals.append(best is not None and goal_or_none(best.text) == truth_goal)
+    return {
+        "errors": word_errors(truth_words, heard_words),
+        "words": len(truth_words),
+        "boundaries": boundaries,
+        "goals": goals,
+        "count_matches": len(recognised) == len(cues),
+        "seconds": seconds,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scripts", type=int, default=6, help="narrated videos to synthesise")
+    parser.add_argument("--utterances", type=int, default=10, help="utterances per video")
+    parser.add_argument("--model", default=BUNDLED, help="faster-whisper model name or folder")
+    parser.add_argument("--pause", type=float, default=DEFAULT_PAUSE, help="pause (s) that ends an utterance")
+    parser.add_argument("--prompt", choices=("none", "default", "catalogue"), default="default", help="decoder prompt")
+    parser.add_argument("--no-vad", action="store_true", help="decode without the voice-activity filter")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--threads", type=int, default=1)
+    args = parser.parse_args(argv)
+
+    from narrated.demos.generate import speak_cues
+
+    print(f"command: python benchmarks/asr_accuracy.py {' '.join(sys.argv[1:] if argv is None else argv)}".rstrip())
+    rng = np.random.default_rng(args.seed)
+    results, audio_seconds = [], 0.0
+    with tempfile.TemporaryDirectory() as scratch:
+        for number in range(args.scripts):
+            cues, duration = narration_script(rng, args.utterances)
+            wav = Path(scratch) / f"script_{number}.wav"
+            speak_cues(cues, duration, wav, seed=args.seed + number)
+            results.append(measure_script(cues, duration, wav, args))
+            audio_seconds += duration
+    errors, words = sum(r["errors"] for r in results), sum(r["words"] for r in results)
+    boundaries = [b for r in results for b in r["boundaries"]]
+    goals = [g for r in results for g in r["goals"]]
+    asr_seconds = sum(r["seconds"] for r in results)
+    print(
+        f"model {args.model}; pause {args.pause} s; prompt {'on' if args.prompt else 'off'}; {args.threads} thread(s)"
+    )
+    print(f"audio: {args.scripts} scripts x {args.utterances} utterances, {audio_seconds:.0f} s in all")
+    print(f"WER: {errors}/{words} = {errors / words:.3f}")
+    if boundaries:
+        print(
+            f"boundary error (cue start to nearest recognised start): median {statistics.median(boundaries):.3f} s,"
+            f" 90th percentile {np.percentile(boundaries, 90):.3f} s, max {max(boundaries):.3f} s"
+        )
+    print(f"scripts cut into as many utterances as cues: {sum(r['count_matches'] for r in results)}/{len(results)}")
+    if goals:
+        print(f"goal exact match through ASR (rule parser): {sum(goals)}/{len(goals)} = {sum(goals) / len(goals):.1%}")
+    print(
+        f"recognition: {asr_seconds:.1f} s for {audio_seconds:.0f} s of audio"
+        f" ({audio_seconds / asr_seconds:.1f}x real time)"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
