@@ -153,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
     goals = [g for r in results for g in r["goals"]]
     asr_seconds = sum(r["seconds"] for r in results)
     print(
-        f"model {args.model}; pause {args.pause} s; prompt {'on' if args.prompt else 'off'}; {args.threads} thread(s)"
+        f"model {args.model}; pause {args.pause} s; prompt {args.prompt}; vad {not args.no_vad}; threads {args.threads}"
     )
     print(f"audio: {args.scripts} scripts x {args.utterances} utterances, {audio_seconds:.0f} s in all")
     print(f"WER: {errors}/{words} = {errors / words:.3f}")

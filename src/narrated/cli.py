@@ -13,6 +13,7 @@ import sys
 
 COMMANDS: dict[str, str] = {
     "generate": "narrated.demos.generate",
+    "ingest": "narrated.demos.ingest",
 }
 
 # Two-word commands, so that `narrated benchmark rewards` reads naturally.
