@@ -55,6 +55,7 @@ def evaluate(backend: str, entries: list[dict]) -> dict:
         "all": [r for r in results],
         "goals, template": [r for r in results if "error" not in r[0] and r[0]["style"] == "template"],
         "goals, free-form": [r for r in results if "error" not in r[0] and r[0]["style"] == "free"],
+        "goals, held-out": [r for r in results if "error" not in r[0] and r[0]["style"] == "held-out"],
         "errors": [r for r in results if "error" in r[0]],
     }
     scores = {name: (sum(got == expected(e) for e, got in rows), len(rows)) for name, rows in groups.items()}

@@ -1,8 +1,10 @@
-"""Rebuild ``parser_fixture.jsonl``: generator-template utterances plus the hand-written ``free_form.txt``.
+"""Rebuild ``parser_fixture.jsonl``: generator-template utterances plus hand-written ones.
 
 Run from the repository root: ``python tests/language/data/make_fixture.py``. The template half fills the
 simulator's narration templates (`narrated.sim.narration`) with catalogue names, colours and relation
-phrases drawn from a fixed seed, keeping the intended goal; the free-form half is written by hand.
+phrases drawn from a fixed seed, keeping the intended goal. The rest is written by hand:
+``free_form.txt`` while the rule parser was developed, ``held_out.txt`` after it was frozen (style
+``"held-out"``; its first score is the honest one for unseen phrasing).
 """
 
 from __future__ import annotations
@@ -50,13 +52,13 @@ def template_entries(n: int, seed: int) -> list[dict]:
     return entries
 
 
-def free_form_entries(path: Path) -> list[dict]:
+def free_form_entries(path: Path, style: str = "free") -> list[dict]:
     entries = []
     for line in path.read_text(encoding="utf-8").splitlines():
         if not line.strip() or line.startswith("#"):
             continue
         fields = [field.strip() for field in line.split("|")]
-        entry = {"sentence": fields[0], "style": "free"}
+        entry = {"sentence": fields[0], "style": style}
         if fields[1] == "!unsupported":
             entry["error"], entry["relation"] = "unsupported", fields[2]
         elif fields[1] == "!parse":
@@ -68,13 +70,17 @@ def free_form_entries(path: Path) -> list[dict]:
 
 
 def main() -> None:
-    entries = template_entries(N_TEMPLATE, SEED) + free_form_entries(HERE / "free_form.txt")
+    entries = (
+        template_entries(N_TEMPLATE, SEED)
+        + free_form_entries(HERE / "free_form.txt")
+        + free_form_entries(HERE / "held_out.txt", style="held-out")
+    )
     with open(HERE / "parser_fixture.jsonl", "w", encoding="utf-8") as out:
         for entry in entries:
             out.write(json.dumps(entry, sort_keys=True) + "\n")
     goals = sum("error" not in e for e in entries)
-    free = sum("error" not in e and e["style"] == "free" for e in entries)
-    print(f"wrote {len(entries)} utterances ({goals} with goals, {free} of them free-form)")
+    free = sum("error" not in e and e["style"] != "template" for e in entries)
+    print(f"wrote {len(entries)} utterances ({goals} with goals, {free} of them not from templates)")
 
 
 if __name__ == "__main__":
