@@ -13,6 +13,10 @@ import sys
 
 COMMANDS: dict[str, str] = {
     "generate": "narrated.demos.generate",
+    "pretrain": "narrated.reward.pretrain",
+    "finetune": "narrated.reward.finetune",
+    "benchmark-rewards": "narrated.reward.benchmark",
+    "plot": "narrated.reward.plot",
     "ingest": "narrated.demos.ingest",
 }
 

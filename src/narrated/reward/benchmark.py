@@ -1,0 +1,175 @@
+"""`narrated benchmark rewards`: the paper's Table 1, measured, mean ± spread over seeds.
+
+For each seed: render a biased static set and pretrain on it (Pretrained); generate `--videos`
+narrated demonstration videos and fine-tune the pretrained module with hard negatives (HardNeg), with
+random static negatives (RandomNeg), and with hard negatives from scratch (HardNeg-scratch); score the
+benchmark images of seen and of unseen objects (`narrated.reward.evaluation`); the hand-written 2D box
+rule (`narrated.reward.rule`) is the ceiling row. A sweep over the static set's bias strength reports
+the pretrained module's accuracy at each. Writes ``table.csv``, ``bias_sweep.csv``, ``table1.png`` and
+the figures (`narrated.reward.figures`) into `--out`; datasets are cached under `--cache`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+ROWS = ("Pretrained", "RandomNeg", "HardNeg", "HardNeg-scratch", "Rule (2D boxes)")
+
+
+@dataclass(frozen=True)
+class Config:
+    """Measure reward-detector accuracy as in the paper's Table 1."""
+
+    out: Path = Path("results/rewards")
+    """Folder for table.csv, bias_sweep.csv, table1.png, figures and per-seed checkpoints."""
+    cache: Path = Path("data/cache")
+    """Folder where generated demonstration datasets and rendered image sets are kept between runs."""
+    seeds: int = 3
+    """Independent repetitions (static set, videos, initialisation and benchmark images all change)."""
+    videos: int = 14
+    """Demonstration videos to fine-tune on (the paper: 14)."""
+    images: int = 2000
+    """Static pretraining images."""
+    bias: float = 0.8
+    """Strength of the static set's biases for the main table."""
+    sweep: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0)
+    """Bias strengths for the pretrained-accuracy sweep (empty: no sweep)."""
+    sweep_seeds: int = 1
+    """Seeds of the bias sweep."""
+    per_relation: int = 100
+    """Benchmark images per relation (half positive)."""
+    pretrain_epochs: int = 30
+    """Pretraining epochs."""
+    finetune_epochs: int = 40
+    """Fine-tuning epochs."""
+    figures: bool = True
+    """Also draw the retrieval, attention and score-over-time figures (seed 0)."""
+    progress: bool = True
+    """Show progress bars."""
+
+
+def _cached_examples(path: Path, build):
+    from narrated.reward.scenes import BoxExamples
+
+    if path.is_file():
+        return BoxExamples.load(path)
+    examples = build()
+    examples.save(path)
+    return examples
+
+
+def demonstration_dataset(cache: Path, videos: int, seed: int, progress: bool) -> Path:
+    """A generated training dataset of `videos` videos from seeds ``1000 * seed ...`` (cached)."""
+    from narrated.demos.generate import Config as GenerateConfig
+    from narrated.demos.generate import generate_dataset
+
+    out = Path(cache) / f"nvd_seen_{videos}v_seed{seed}"
+    if not (out / "frames.parquet").is_file():
+        generate_dataset(GenerateConfig(out=out, videos=videos, seed=1000 * seed), progress=progress)
+    return out
+
+
+def run_seed(config: Config, seed: int) -> dict:
+    """Train every row of one seed; returns {row: {split: {relation: accuracy}}}."""
+    from narrated.reward.detector import RewardDetector
+    from narrated.reward.evaluation import accuracy_by_relation, build_benchmark
+    from narrated.reward.finetune import Config as FinetuneConfig
+    from narrated.reward.finetune import finetune
+    from narrated.reward.pairs import demonstration_examples
+    from narrated.reward.pretrain import Config as PretrainConfig
+    from narrated.reward.pretrain import pretrain
+    from narrated.reward.rule import rule_predictions
+    from narrated.reward.static import BiasModel, build_static_set
+
+    folder = Path(config.out) / f"seed{seed}"
+    cache = Path(config.cache)
+    cache.mkdir(parents=True, exist_ok=True)
+    static = _cached_examples(cache / f"static_{config.images}_bias{config.bias}_seed{seed}.npz",
+                              lambda: build_static_set(config.images, seed, BiasModel.from_strength(config.bias),
+                                                       progress=config.progress))
+    pre = PretrainConfig(out=folder / "pretrained", images=config.images, bias=config.bias, seed=seed,
+                         epochs=config.pretrain_epochs, runs=None, progress=config.progress)
+    pretrain(pre, static=static)
+    static.save(pre.out / "static.npz")
+    data = demonstration_dataset(cache, config.videos, seed, config.progress)
+    demos = demonstration_examples(data, videos=config.videos)
+    base = FinetuneConfig(data=data, init=pre.out, videos=config.videos, seed=seed, epochs=config.finetune_epochs,
+                          runs=None, progress=config.progress)
+    variants = {
+        "RandomNeg": replace(base, out=folder / "randomneg", negatives="random"),
+        "HardNeg": replace(base, out=folder / "hardneg"),
+        "HardNeg-scratch": replace(base, out=folder / "hardneg_scratch", init=None),
+    }
+    for variant in variants.values():
+        finetune(variant, demos=demos, static=static)
+    checkpoints = {"Pretrained": pre.out, **{name: v.out for name, v in variants.items()}}
+    results: dict = {}
+    for split in ("seen", "unseen"):
+        bench = _cached_examples(cache / f"benchmark_{split}_{config.per_relation}_seed{seed}.npz",
+                                 lambda split=split: build_benchmark(config.per_relation, seed, split,
+                                                                     progress=config.progress))
+        for name, path in checkpoints.items():
+            scores, thresholds = RewardDetector.load(path).score_examples(bench)
+            results.setdefault(name, {})[split] = accuracy_by_relation(scores > thresholds, bench)
+        results.setdefault(ROWS[-1], {})[split] = accuracy_by_relation(rule_predictions(bench), bench)
+    return results
+
+
+def bias_sweep(config: Config) -> list[dict]:
+    """Pretrained accuracy (seen benchmark) at each bias strength; one row per (strength, seed)."""
+    from narrated.reward.detector import RewardDetector
+    from narrated.reward.evaluation import accuracy_by_relation, build_benchmark
+    from narrated.reward.pretrain import Config as PretrainConfig
+    from narrated.reward.pretrain import pretrain
+    from narrated.reward.static import BiasModel, build_static_set
+
+    rows = []
+    cache = Path(config.cache)
+    for seed in range(config.sweep_seeds):
+        bench = _cached_examples(cache / f"benchmark_seen_{config.per_relation}_seed{seed}.npz",
+                                 lambda seed=seed: build_benchmark(config.per_relation, seed, "seen"))
+        for strength in config.sweep:
+            static = _cached_examples(cache / f"static_{config.images}_bias{strength}_seed{seed}.npz",
+                                      lambda s=strength, seed=seed: build_static_set(
+                                          config.images, seed, BiasModel.from_strength(s), progress=config.progress))
+            out = Path(config.out) / "bias_sweep" / f"bias{strength}_seed{seed}"
+            pretrain(PretrainConfig(out=out, bias=strength, seed=seed, epochs=config.pretrain_epochs, runs=None,
+                                    progress=config.progress), static=static)
+            scores, thresholds = RewardDetector.load(out).score_examples(bench)
+            rows.append({"bias": strength, "seed": seed, **accuracy_by_relation(scores > thresholds, bench)})
+    return rows
+
+
+def summarise(per_seed: list[dict]) -> list[dict]:
+    """Long-format rows: model, split, relation, mean, std, per-seed values."""
+    import numpy as np
+
+    rows = []
+    for name in ROWS:
+        for split in ("seen", "unseen"):
+            for relation in per_seed[0][name][split]:
+                values = [seed[name][split][relation] for seed in per_seed]
+                rows.append({"model": name, "split": split, "relation": relation, "mean": float(np.mean(values)),
+                             "std": float(np.std(values)), "values": values})
+    return rows
+
+
+def run(config: Config) -> None:
+    """Run the benchmark, print the tables, write CSV and PNG files."""
+    from narrated.reward.report import print_tables, write_outputs
+
+    began = time.perf_counter()
+    Path(config.out).mkdir(parents=True, exist_ok=True)
+    per_seed = [run_seed(config, seed) for seed in range(config.seeds)]
+    sweep = bias_sweep(config) if config.sweep else []
+    rows = summarise(per_seed)
+    if config.figures:
+        from narrated.reward.figures import draw_all
+
+        draw_all(Path(config.out) / "seed0" / "pretrained", Path(config.out) / "seed0" / "hardneg", Path(config.out),
+                 cache=Path(config.cache))
+    elapsed = time.perf_counter() - began
+    write_outputs(Path(config.out), rows, sweep, config, elapsed)
+    print_tables(rows, sweep, config, elapsed)

@@ -1,0 +1,226 @@
+"""`RewardDetector`: the perceptual reward detector of natural-language spatial goals (paper Fig. 3).
+
+Two object detectors (here: detections of the view, matched to the utterance's subject and object
+phrases) and the relation module, which scores the pair's box geometry against the sentence; the
+predicted threshold turns the score into a binary reward.
+
+>>> from narrated import RewardDetector
+>>> det = RewardDetector.load()                 # the default checkpoint shipped in the package
+>>> det.score_boxes("the duck is in the red box", subject_box=(60, 60, 70, 70),
+...                 object_box=(55, 55, 80, 78), image_size=(128, 128))  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from narrated.detect.base import Detection, SegmentationDetector
+from narrated.detect.matching import PhraseMatcher, match_goal
+from narrated.goals import Goal
+from narrated.reward.checkpoint import load_checkpoint, save_checkpoint
+from narrated.reward.features import spatial_features
+
+#: The checkpoint shipped inside the package (see docs/reward.md for the command that trains it).
+DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "default"
+
+
+class ObjectNotFoundError(ValueError):
+    """The sentence's subject or object is not among the view's (confident) detections.
+
+    Attributes:
+        phrase: the phrase that was not found.
+        labels: the labels that were detected.
+    """
+
+    def __init__(self, sentence: str, phrase: str, labels: list[str]) -> None:
+        self.phrase, self.labels = phrase, labels
+        seen = ", ".join(labels) if labels else "nothing"
+        super().__init__(f"{phrase!r} of {sentence!r} is not in view (detected: {seen})")
+
+
+class RewardDetector:
+    """Scores images/boxes against spatial sentences and thresholds the score into a reward.
+
+    Args:
+        model: a trained `RelationModule`.
+        vocab: its `Vocabulary`.
+        config: the checkpoint's config.json content (kept as `self.config`).
+        detector: turns a view into detections (default: `SegmentationDetector`, for simulator views).
+        matcher: matches phrases to detections (default: `PhraseMatcher()`).
+        parser: ``"rule"``, ``"spacy"`` or ``"auto"`` (see `narrated.language.parse`).
+    """
+
+    def __init__(self, model, vocab, config: dict[str, Any] | None = None, detector=None, matcher=None,
+                 parser: str = "rule") -> None:
+        self.model = model.eval()
+        self.vocab = vocab
+        self.config = config or {}
+        self.detector = detector or SegmentationDetector()
+        self.matcher = matcher or PhraseMatcher()
+        self.parser = parser
+        self.with_size = model.config.with_size
+        self._embedding = functools.lru_cache(maxsize=512)(self._embed_uncached)
+
+    # ------------------------------------------------------------------------------------------ I/O
+
+    @classmethod
+    def load(cls, path: str | Path | None = None, **kwargs) -> RewardDetector:
+        """Load a checkpoint folder (model.safetensors + config.json + vocab.json); the default one if None.
+
+        Raises:
+            narrated.reward.checkpoint.CheckpointError: missing, of another version, or tampered with.
+        """
+        model, vocab, config = load_checkpoint(DEFAULT_CHECKPOINT if path is None else path)
+        return cls(model, vocab, config, **kwargs)
+
+    def save(self, path: str | Path) -> Path:
+        """Write this detector's checkpoint into a folder."""
+        return save_checkpoint(path, self.model, self.vocab, self.config.get("training"))
+
+    # ------------------------------------------------------------------------------------------ language
+
+    def parse(self, sentence: str | Goal) -> Goal:
+        """The goal of a sentence (a `Goal` is returned as is).
+
+        Raises:
+            narrated.language.ParseError: empty sentence, or not a supported spatial goal.
+        """
+        if isinstance(sentence, Goal):
+            return sentence
+        from narrated.language import parse_goal
+
+        return _parse_cached(sentence, self.parser) if isinstance(sentence, str) else parse_goal(sentence)
+
+    def _text(self, sentence: str | Goal) -> str:
+        if isinstance(sentence, Goal):
+            return sentence.sentence()
+        self.parse(sentence)  # raise a clear error on an empty or unparseable sentence
+        return sentence
+
+    def _embed_uncached(self, sentence: str) -> tuple[torch.Tensor, float, tuple[float, ...]]:
+        ids, lengths = self.vocab.encode([sentence])
+        with torch.no_grad():
+            relation, weights = self.model.encode(torch.from_numpy(ids), torch.from_numpy(lengths))
+            threshold = float(self.model.threshold(relation)[0])
+        return relation[0], threshold, tuple(float(w) for w in weights[0, : lengths[0]])
+
+    def threshold(self, sentence: str | Goal) -> float:
+        """The predicted score threshold of a sentence: reward = score > threshold."""
+        return self._embedding(self._text(sentence))[1]
+
+    def attention(self, sentence: str | Goal) -> list[tuple[str, float]]:
+        """The BiLSTM attention weight of each word (they sum to 1)."""
+        from narrated.language.tokenize import tokenize
+
+        text = self._text(sentence)
+        return list(zip(tokenize(text), self._embedding(text)[2], strict=True))
+
+    # ------------------------------------------------------------------------------------------ boxes
+
+    def score_boxes_batch(self, sentence: str | Goal, subject_boxes, object_boxes, image_size: tuple[int, int],
+                          clip: bool = False) -> np.ndarray:
+        """Scores (N,) of N candidate (subject box, object box) placements, in one forward pass.
+
+        Args:
+            sentence: the goal sentence (or a `Goal`).
+            subject_boxes: (N, 4) pixel boxes ``(x1, y1, x2, y2)``.
+            object_boxes: (N, 4), or one (4,) box shared by all rows.
+            image_size: (width, height) of the image the boxes are in.
+            clip: clip boxes to the image instead of raising for boxes outside it.
+
+        Raises:
+            narrated.reward.features.BoxError: NaN, zero-area or (without `clip`) out-of-image boxes.
+            narrated.language.ParseError: empty or unparseable sentence.
+        """
+        subject = spatial_features(subject_boxes, image_size, self.with_size, clip)
+        obj = spatial_features(object_boxes, image_size, self.with_size, clip)
+        if len(obj) == 1 and len(subject) > 1:
+            obj = np.repeat(obj, len(subject), axis=0)
+        if len(obj) != len(subject):
+            raise ValueError(f"{len(subject)} subject boxes but {len(obj)} object boxes")
+        relation = self._embedding(self._text(sentence))[0]
+        with torch.no_grad():
+            scores = self.model.score_embedded(relation, torch.from_numpy(subject), torch.from_numpy(obj))
+        return scores.numpy().astype(np.float64)
+
+    def reward_boxes_batch(self, sentence: str | Goal, subject_boxes, object_boxes, image_size: tuple[int, int],
+                           clip: bool = False) -> np.ndarray:
+        """Binary rewards (N,) bool of N placements (score > predicted threshold)."""
+        scores = self.score_boxes_batch(sentence, subject_boxes, object_boxes, image_size, clip)
+        return scores > self.threshold(sentence)
+
+    def score_boxes(self, sentence: str | Goal, subject_box, object_box, image_size: tuple[int, int]) -> float:
+        """The score of one subject box and object box (pixels, ``(x1, y1, x2, y2)``) in an image."""
+        return float(self.score_boxes_batch(sentence, [subject_box], [object_box], image_size)[0])
+
+    def reward_boxes(self, sentence: str | Goal, subject_box, object_box, image_size: tuple[int, int]) -> bool:
+        """Whether one subject/object box pair achieves the sentence's goal."""
+        return self.score_boxes(sentence, subject_box, object_box, image_size) > self.threshold(sentence)
+
+    # ------------------------------------------------------------------------------------------ views
+
+    def locate(self, view: Any, sentence: str | Goal) -> tuple[Detection, Detection]:
+        """The detections of the sentence's subject and object in a view.
+
+        Args:
+            view: a `narrated.sim.View` (run through `self.detector`) or a list of `Detection`s.
+            sentence: the goal sentence.
+
+        Raises:
+            ObjectNotFoundError: the subject or object is not detected with enough score.
+        """
+        goal = self.parse(sentence)
+        detections = list(view) if isinstance(view, Sequence) else self.detector(view)
+        found = match_goal(goal.subject, goal.object, detections, self.matcher)
+        if found is None:
+            labels = [d.label for d in detections]
+            missing = goal.subject if self.matcher.match(goal.subject, detections) is None else goal.object
+            raise ObjectNotFoundError(str(sentence), missing, labels)
+        return found
+
+    def score(self, view: Any, sentence: str | Goal, image_size: tuple[int, int] | None = None) -> float:
+        """The score of a view (a render with its detections) for a sentence.
+
+        Args:
+            view: a `narrated.sim.View`, or a list of `Detection`s (then give `image_size`).
+            sentence: the goal sentence.
+            image_size: (width, height); read from ``view.rgb`` when omitted.
+        """
+        subject, obj = self.locate(view, sentence)
+        size = image_size or (view.rgb.shape[1], view.rgb.shape[0])
+        return self.score_boxes(sentence, subject.box, obj.box, size)
+
+    def reward(self, view: Any, sentence: str | Goal, image_size: tuple[int, int] | None = None) -> bool:
+        """Whether a view shows the sentence's goal achieved (score > predicted threshold)."""
+        return self.score(view, sentence, image_size) > self.threshold(sentence)
+
+    # ------------------------------------------------------------------------------------------ evaluation
+
+    def score_examples(self, examples) -> tuple[np.ndarray, np.ndarray]:
+        """(scores, thresholds) of every row of a `BoxExamples` (no parsing; for benchmarks)."""
+        from narrated.reward.train import example_features
+
+        features = torch.from_numpy(example_features(examples, self.with_size))
+        half = features.shape[1] // 2
+        sentences = sorted(set(examples.sentences))
+        lookup = {s: i for i, s in enumerate(sentences)}
+        ids, lengths = self.vocab.encode(sentences)
+        with torch.no_grad():
+            relation, _ = self.model.encode(torch.from_numpy(ids), torch.from_numpy(lengths))
+            relation = relation[torch.tensor([lookup[s] for s in examples.sentences], dtype=torch.long)]
+            scores = self.model.score_embedded(relation, features[:, :half], features[:, half:])
+            thresholds = self.model.threshold(relation)
+        return scores.numpy().astype(np.float64), thresholds.numpy().astype(np.float64)
+
+
+@functools.lru_cache(maxsize=1024)
+def _parse_cached(sentence: str, backend: str) -> Goal:
+    from narrated.language import parse_goal
+
+    return parse_goal(sentence, backend)

@@ -1,0 +1,118 @@
+"""The paper's Table 1 protocol: per relation, images with half positives and half negatives, ground
+truth from the simulator's geometric rule, rendered from seeds no training data uses.
+
+Each image shows two assets of the split: for a relation's positives, the pair placed in that
+relation; for its negatives, the same kinds of pair placed in another relation or at random nearby
+(kept only if the rule says the relation does not hold) -- negatives as hard as the positives are easy
+to confuse with them. The sentence is a narration-style utterance (`narrated.sim.narration.narrate`),
+drawn with the image's own generator.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from narrated.goals import RELATIONS
+from narrated.reward.scenes import BoxExamples, PairRenderer, negative_placements, references_for, subjects_for
+from narrated.sim.assets import COLORS
+from narrated.sim.narration import narrate
+
+#: Seeds of benchmark images start here (training data and `narrated generate` use smaller seeds).
+BENCHMARK_SEED_BASE = 2_000_000
+TABLE1_RELATIONS = ("in", "behind", "left of", "right of")
+#: The paper's Table 1 (seen objects), for comparison.
+PAPER_TABLE1 = {
+    "Pretrained": {"in": 0.89, "behind": 0.43, "left of": 0.35, "right of": 0.35, "avg": 0.51},
+    "RandomNeg": {"in": 0.50, "behind": 0.50, "left of": 0.50, "right of": 0.50, "avg": 0.50},
+    "HardNeg": {"in": 0.95, "behind": 0.96, "left of": 0.88, "right of": 0.88, "avg": 0.92},
+}
+
+
+def _valid_placements(relation: str, reference) -> list[str]:
+    placements = []
+    for placement in negative_placements(relation):
+        if placement == "in" and not reference.is_container:
+            continue
+        if placement == "on" and not reference.flat_top:
+            continue
+        placements.append(placement)
+    return placements
+
+
+def build_benchmark(
+    per_relation: int = 100,
+    seed: int = 0,
+    split: str = "seen",
+    relations: tuple[str, ...] = RELATIONS,
+    image_size: tuple[int, int] = (128, 128),
+    progress: bool = False,
+) -> BoxExamples:
+    """Render the benchmark images: `per_relation` per relation, half positive, half negative.
+
+    Args:
+        per_relation: images per relation (even).
+        seed: benchmark seed; images are drawn from ``default_rng(BENCHMARK_SEED_BASE + seed)``.
+        split: "seen" or "unseen" assets.
+        relations: which relations.
+        image_size: (width, height).
+        progress: show a progress bar.
+    """
+    from tqdm import tqdm
+
+    rng = np.random.default_rng(BENCHMARK_SEED_BASE + seed)
+    subjects = subjects_for(split)
+    colors = list(COLORS)
+    renderer = PairRenderer(image_size, BENCHMARK_SEED_BASE + seed)
+    rows = []
+    try:
+        with tqdm(total=per_relation * len(relations), desc=f"benchmark ({split})", disable=not progress,
+                  leave=False) as bar:
+            for relation in relations:
+                references = references_for(relation, split)
+                for index in range(per_relation):
+                    positive = index < per_relation // 2
+                    while True:
+                        subject = subjects[int(rng.integers(len(subjects)))]
+                        pool = [r for r in references if r.name != subject.name]
+                        reference = pool[int(rng.integers(len(pool)))]
+                        if positive:
+                            placement = relation
+                        else:
+                            options = _valid_placements(relation, reference)
+                            placement = options[int(rng.integers(len(options)))]
+                        pair_colors = (colors[int(rng.integers(len(colors)))], colors[int(rng.integers(len(colors)))])
+                        rendered = renderer.render_pair(subject, reference, placement, rng, pair_colors)
+                        if rendered is None or (relation in rendered[2]) != positive:
+                            continue
+                        break
+                    sentence = narrate(relation, (subject, pair_colors[0]), (reference, pair_colors[1]), rng)
+                    rows.append((sentence, *rendered[:2], relation, float(positive), "|".join(sorted(rendered[2])),
+                                 f"{subject.name}/{reference.name}"))
+                    bar.update(1)
+    finally:
+        renderer.close()
+    return BoxExamples(
+        sentences=[r[0] for r in rows],
+        subject_boxes=np.array([r[1] for r in rows], dtype=np.float32).reshape(-1, 4),
+        object_boxes=np.array([r[2] for r in rows], dtype=np.float32).reshape(-1, 4),
+        image_size=tuple(image_size),
+        relations=[r[3] for r in rows],
+        labels=np.array([r[4] for r in rows], dtype=np.float32),
+        true_relations=[r[5] for r in rows],
+        pairs=[r[6] for r in rows],
+    )
+
+
+def accuracy_by_relation(predictions: np.ndarray, examples: BoxExamples,
+                         average_over: tuple[str, ...] = TABLE1_RELATIONS) -> dict[str, float]:
+    """Accuracy of binary predictions per relation, and "avg" over `average_over` (those present)."""
+    predictions = np.asarray(predictions, dtype=bool)
+    truth = examples.labels > 0.5
+    relations = np.array(examples.relations)
+    table = {}
+    for relation in dict.fromkeys(examples.relations):
+        mask = relations == relation
+        table[relation] = float((predictions[mask] == truth[mask]).mean())
+    present = [table[r] for r in average_over if r in table]
+    table["avg"] = float(np.mean(present)) if present else float("nan")
+    return table

@@ -1,0 +1,166 @@
+"""The paper's reward figures, drawn for two checkpoints (pretrained vs fine-tuned):
+
+* ``retrieval.png`` (Fig. 4): the top-5 of 75 images of the same two objects (an orange and a bowl) in
+  diverse configurations, per relation, by unthresholded score; wrong ones framed in red.
+* ``attention.png`` (Fig. 5): BiLSTM attention weights over the words of sentences no training set
+  contains.
+* ``score_over_time.png`` (Fig. 6): the score minus the predicted threshold over the frames of a test
+  video (evaluation seeds), for each segment's utterance, with the segment boundaries.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+RETRIEVAL_RELATIONS = ("in", "left of", "behind")
+UNSEEN_SENTENCES = (
+    "could you please drop the tangerine right into the dish",
+    "make sure the orange ends up over on the left side of the bowl",
+    "the little ball should sit at the back of the crate",
+    "finally the duckie is set to the right hand side of the mug",
+)
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def retrieval_pool(count: int = 75, seed: int = 0):
+    """`count` renders of an orange and a bowl in random relations: (rgb list, BoxExamples rows, truths)."""
+    from narrated.reward.evaluation import BENCHMARK_SEED_BASE
+    from narrated.reward.scenes import PairRenderer
+    from narrated.sim.assets import asset
+
+    rng = np.random.default_rng(BENCHMARK_SEED_BASE + 500 + seed)
+    renderer = PairRenderer((128, 128), seed)
+    images, boxes, truths = [], [], []
+    placements = ("in", "behind", "in front of", "left of", "right of", "random")
+    try:
+        while len(images) < count:
+            placement = placements[len(images) % len(placements)]
+            rendered = renderer.render_pair(asset("orange"), asset("bowl"), placement, rng, ("orange", "blue"))
+            if rendered is not None:
+                images.append(renderer.last_rgb)
+                boxes.append(rendered[:2])
+                truths.append(rendered[2])
+    finally:
+        renderer.close()
+    return images, np.array(boxes, dtype=np.float32), truths
+
+
+def draw_retrieval(detectors: dict, out: Path, seed: int = 0) -> Path:
+    """Top-5 retrieval per relation for each detector (rows), as in the paper's Fig. 4."""
+    plt = _plt()
+    images, boxes, truths = retrieval_pool(seed=seed)
+    rows = [(name, relation) for name in detectors for relation in RETRIEVAL_RELATIONS]
+    fig, axes = plt.subplots(len(rows), 5, figsize=(7.5, 1.6 * len(rows)))
+    for row, (name, relation) in enumerate(rows):
+        sentence = f"the orange is {relation} the bowl"
+        scores = detectors[name].score_boxes_batch(sentence, boxes[:, 0], boxes[:, 1], (128, 128))
+        for column, index in enumerate(np.argsort(-scores)[:5]):
+            ax = axes[row, column]
+            ax.imshow(images[index])
+            wrong = relation not in truths[index]
+            for spine in ax.spines.values():
+                spine.set_edgecolor("red" if wrong else "green")
+                spine.set_linewidth(3)
+            ax.set_xticks([])
+            ax.set_yticks([])
+        axes[row, 0].set_ylabel(f"{name}\n{relation}", fontsize=7)
+    fig.suptitle("Top-5 of 75 images (red = wrong)", fontsize=9)
+    fig.tight_layout()
+    path = Path(out) / "retrieval.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def draw_attention(detectors: dict, out: Path, sentences=UNSEEN_SENTENCES) -> Path:
+    """Attention weights over the words of unseen sentences, one panel per sentence."""
+    plt = _plt()
+    fig, axes = plt.subplots(len(sentences), 1, figsize=(8, 1.5 * len(sentences)))
+    for ax, sentence in zip(np.atleast_1d(axes), sentences, strict=True):
+        width = 0.8 / len(detectors)
+        for index, (name, detector) in enumerate(detectors.items()):
+            words, weights = zip(*detector.attention(sentence), strict=True)
+            ax.bar(np.arange(len(words)) + index * width, weights, width, label=name)
+        ax.set_xticks(np.arange(len(words)) + 0.4 - width / 2, words, fontsize=7)
+        ax.set_ylim(0, 1)
+        ax.tick_params(axis="y", labelsize=6)
+    np.atleast_1d(axes)[0].legend(fontsize=7)
+    fig.suptitle("BiLSTM attention on unseen sentences", fontsize=9)
+    fig.tight_layout()
+    path = Path(out) / "attention.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def draw_score_over_time(detectors: dict, dataset: Path, out: Path, segments: int = 6) -> Path:
+    """Score minus threshold over the frames of a test video, per segment's utterance."""
+    from narrated.demos.format import NVDDataset
+    from narrated.demos.segment import segment
+    from narrated.detect import detections_from_boxes
+    from narrated.reward.detector import ObjectNotFoundError
+
+    plt = _plt()
+    data = NVDDataset(dataset)
+    video = data.video_ids[0]
+    table = data.video_frames(video).select(["frame_index", "boxes"]).to_pylist()
+    size = tuple(int(v) for v in data.info.get("image_size", (128, 128)))
+    fig, ax = plt.subplots(figsize=(10, 3))
+    for seg in segment(data.narration(video), len(table), data.fps)[:segments]:
+        frames = range(seg.start_frame, seg.end_frame + 1)
+        for index, (name, detector) in enumerate(detectors.items()):
+            values = []
+            for frame in frames:
+                try:
+                    score = detector.score(detections_from_boxes(table[frame]["boxes"]), seg.utterance, size)
+                    values.append(score - detector.threshold(seg.utterance))
+                except ObjectNotFoundError:
+                    values.append(np.nan)
+            ax.plot(list(frames), values, color=f"C{index}", label=name if seg.start_frame == 0 else None)
+        ax.axvline(seg.start_frame, color="grey", lw=0.6)
+        ax.text(seg.start_frame + 0.5, ax.get_ylim()[1] if ax.get_ylim()[1] > 0 else 1, seg.utterance[:28],
+                fontsize=5, va="top")
+    ax.axhline(0, color="black", lw=0.6)
+    ax.set_xlabel("frame")
+    ax.set_ylabel("score - threshold")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    path = Path(out) / "score_over_time.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def test_video(cache: Path) -> Path:
+    """One generated video from the evaluation seeds (cached)."""
+    from narrated.demos.generate import EVAL_SEED_BASE, generate_dataset
+    from narrated.demos.generate import Config as GenerateConfig
+
+    out = Path(cache) / "nvd_test_video"
+    if not (out / "frames.parquet").is_file():
+        generate_dataset(GenerateConfig(out=out, videos=1, seed=EVAL_SEED_BASE, min_demos=8, max_demos=8),
+                         progress=False)
+    return out
+
+
+def draw_all(pretrained: Path, finetuned: Path, out: Path, cache: Path = Path("data/cache")) -> list[Path]:
+    """All three figures for a pretrained and a fine-tuned checkpoint."""
+    from narrated.reward.detector import RewardDetector
+
+    Path(out).mkdir(parents=True, exist_ok=True)
+    detectors = {"Pretrained": RewardDetector.load(pretrained), "HardNeg": RewardDetector.load(finetuned)}
+    return [
+        draw_retrieval(detectors, out),
+        draw_attention(detectors, out),
+        draw_score_over_time(detectors, test_video(cache), out),
+    ]

@@ -1,0 +1,152 @@
+"""`narrated finetune`: fine-tune the relation module on narrated demonstrations.
+
+``--negatives hard`` (HardNeg, the paper's method): each segment's last k frames against its first k
+frames, same utterance, same two objects. ``--negatives random`` (RandomNeg, the baseline): the same
+positives and loss, negatives drawn at random from the static set. Without ``--init`` the module is
+trained from scratch (HardNeg-from-scratch).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+
+@dataclass(frozen=True)
+class Config:
+    """Fine-tune the relation module on narrated demonstrations."""
+
+    data: Path = Path("data/nvd")
+    """The narrated-demonstration dataset folder (from `narrated generate`)."""
+    out: Path = Path("checkpoints/hardneg")
+    """Checkpoint folder to write."""
+    init: Path | None = Path("checkpoints/pretrained")
+    """Pretrained checkpoint to start from; None trains from scratch."""
+    negatives: str = "hard"
+    """"hard" (first frames of each demonstration) or "random" (random static images)."""
+    static: Path | None = None
+    """Static set (.npz) for random negatives; default: static.npz in the --init folder."""
+    videos: int | None = 14
+    """Use the first this many videos of the dataset (None: all); the paper uses 14."""
+    k: int = 3
+    """Frames at each end of a demonstration: the first k are negatives, the last k positives."""
+    seed: int = 0
+    """Seed of initialisation (from scratch), shuffling and negative sampling."""
+    epochs: int = 40
+    """Passes over the pairs."""
+    batch_size: int = 64
+    """Pairs per optimisation step."""
+    lr: float = 2e-3
+    """Adam learning rate."""
+    margin: float = 1.0
+    """Hinge margin between positive and negative frames."""
+    embed_dim: int = 32
+    """Word embedding size (from scratch only)."""
+    hidden: int = 32
+    """BiLSTM hidden size per direction (from scratch only)."""
+    resume: bool = False
+    """Continue an interrupted run from the trainer state saved in `out`."""
+    runs: Path = Path("runs")
+    """Folder of TensorBoard logs (runs/finetune__<name>__<seed>__<time>/)."""
+    progress: bool = True
+    """Show progress bars."""
+
+
+def grow_vocabulary(model, vocab, sentences: list[str]):
+    """Add the words of `sentences` the vocabulary lacks; returns a model with a larger embedding."""
+    import torch
+
+    from narrated.language.tokenize import tokenize
+    from narrated.reward.model import ModelConfig, RelationModule
+
+    added = vocab.add(sorted({w for s in sentences for w in tokenize(s)} - set(vocab.words)))
+    if not added:
+        return model
+    config = ModelConfig(**(model.config.to_dict() | {"vocab_size": len(vocab)}))
+    grown = RelationModule(config)
+    state = model.state_dict()
+    old = state["embedding.weight"]
+    new = grown.embedding.weight.detach().clone()
+    new[: old.shape[0]] = old
+    state["embedding.weight"] = new
+    grown.load_state_dict(state)
+    with torch.no_grad():
+        grown.embedding.weight[0].zero_()
+    return grown
+
+
+def initial_model(config: Config, sentences: list[str]):
+    """The pretrained model (vocabulary grown by the demonstrations' words) or a fresh one."""
+    import torch
+
+    from narrated.reward.checkpoint import load_checkpoint
+    from narrated.reward.model import ModelConfig, RelationModule
+    from narrated.reward.pretrain import extra_words
+    from narrated.reward.vocab import Vocabulary
+
+    if config.resume and (config.out / "config.json").is_file():
+        model, vocab, _ = load_checkpoint(config.out)
+        return model.train(), vocab
+    if config.init is not None:
+        model, vocab, _ = load_checkpoint(config.init)
+        return grow_vocabulary(model, vocab, sentences).train(), vocab
+    vocab = Vocabulary.build(sentences, extra=extra_words())
+    torch.manual_seed(config.seed)
+    return RelationModule(ModelConfig(len(vocab), config.embed_dim, config.hidden)), vocab
+
+
+def finetune(config: Config, demos=None, static=None):
+    """Fine-tune as configured; returns (model, vocab, demonstration examples, history).
+
+    Args:
+        config: the command's settings.
+        demos: already-read `DemonstrationExamples` of `config.data` (read if None).
+        static: the static `BoxExamples` for random negatives (read if None and needed).
+    """
+    from narrated.reward.pairs import (
+        demonstration_examples,
+        fixed_sampler,
+        hard_negative_pairs,
+        random_negative_sampler,
+    )
+    from narrated.reward.pretrain import _checkpointer, _run_dir
+    from narrated.reward.scenes import BoxExamples
+    from narrated.reward.train import TrainSettings, train
+
+    if config.negatives not in ("hard", "random"):
+        raise ValueError(f"--negatives must be 'hard' or 'random', not {config.negatives!r}")
+    demos = demos if demos is not None else demonstration_examples(config.data, config.k, videos=config.videos)
+    if demos.segments == 0:
+        raise ValueError(f"{config.data}: no usable demonstration segments (skipped: {demos.skipped})")
+    model, vocab = initial_model(config, demos.sentences)
+    with_size = model.config.with_size
+    if config.negatives == "hard":
+        sampler = fixed_sampler(hard_negative_pairs(demos, with_size))
+    else:
+        if static is None:
+            path = config.static or (config.init / "static.npz" if config.init else None)
+            if path is None or not Path(path).is_file():
+                raise ValueError("random negatives need a static set: pass --static FILE.npz or an --init folder "
+                                 "with static.npz (written by `narrated pretrain`)")
+            static = BoxExamples.load(path)
+        sampler = random_negative_sampler(demos.positives, static, with_size)
+    settings = TrainSettings(config.epochs, config.batch_size, config.lr, config.margin, seed=config.seed)
+    history = train(model, vocab, sampler, settings, run_dir=_run_dir(config.runs, "finetune", config.out, config.seed),
+                    resume_from=config.out if config.resume else None, progress=config.progress,
+                    on_epoch=_checkpointer(config.out, model, vocab, "finetune", asdict(config)))
+    return model, vocab, demos, history
+
+
+def run(config: Config) -> None:
+    """Fine-tune, save the checkpoint, print a summary."""
+    from rich.console import Console
+
+    _, _, demos, history = finetune(config)
+    last = history[-1] if history else {}
+    Console().print(
+        f"[bold]{config.out}[/]: fine-tuned ({config.negatives} negatives, "
+        f"{'from ' + str(config.init) if config.init else 'from scratch'}) on {demos.segments} segments "
+        f"({len(demos.positives)} positive / {len(demos.negatives)} negative frames; skipped {demos.skipped}); "
+        f"final hinge {last.get('hinge', float('nan')):.3f}, "
+        f"pair accuracy {last.get('pair_accuracy', float('nan')):.3f}"
+    )

@@ -1,0 +1,108 @@
+"""The relation module (paper section 3.2): BiLSTM attention over the words -> relation embedding v_s,
+a scorer on ``[v_s, f_s, f_o]`` -> score S, and a two-layer threshold head on v_s -> binary reward.
+
+The scorer is CMN's relation module (Hu et al.), made deeper: the box pair's features go through a
+two-layer MLP to a geometry code g(f_s, f_o), the relation embedding is mapped to a unit-norm weight
+vector w(v_s), and ``S = w(v_s) . g(f_s, f_o)``. The language thus only chooses a direction in a
+geometry space shared by all sentences, which generalises from a few hundred demonstrations where a
+plain MLP on the concatenation memorises sentences (``scorer="mlp"`` keeps that variant).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import torch
+from torch import nn
+
+from narrated.reward.features import feature_size
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Sizes of the relation module.
+
+    Attributes:
+        vocab_size: words in the vocabulary (PAD and UNK included).
+        embed_dim: word embedding size.
+        hidden: BiLSTM hidden size per direction (v_s has 2 * hidden).
+        scorer_hidden: width of the scorer's two hidden layers.
+        threshold_hidden: width of the threshold head's hidden layer.
+        with_size: spatial features include box width and height (7 per box, else 5).
+        scorer: "bilinear" (CMN-style, default) or "mlp" (an MLP on the concatenation).
+        word_dropout: probability that a word is replaced by UNK during training.
+    """
+
+    vocab_size: int
+    embed_dim: int = 32
+    hidden: int = 32
+    scorer_hidden: int = 64
+    threshold_hidden: int = 32
+    with_size: bool = True
+    scorer: str = "bilinear"
+    word_dropout: float = 0.3
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+class RelationModule(nn.Module):
+    """Scores how well a subject box and an object box show the relation a sentence describes."""
+
+    def __init__(self, config: ModelConfig) -> None:
+        super().__init__()
+        self.config = config
+        self.embedding = nn.Embedding(config.vocab_size, config.embed_dim, padding_idx=0)
+        self.lstm = nn.LSTM(config.embed_dim, config.hidden, batch_first=True, bidirectional=True)
+        self.attention = nn.Linear(2 * config.hidden, 1)
+        box = feature_size(config.with_size)
+        if config.scorer not in ("bilinear", "mlp"):
+            raise ValueError(f"scorer must be 'bilinear' or 'mlp', not {config.scorer!r}")
+        geometry_in = 2 * box + (0 if config.scorer == "bilinear" else 2 * config.hidden)
+        self.scorer = nn.Sequential(
+            nn.Linear(geometry_in, config.scorer_hidden),
+            nn.ReLU(),
+            nn.Linear(config.scorer_hidden, config.scorer_hidden),
+            nn.ReLU(),
+            nn.Linear(config.scorer_hidden, config.scorer_hidden if config.scorer == "bilinear" else 1),
+        )
+        self.relation_weights = nn.Linear(2 * config.hidden, config.scorer_hidden)
+        self.threshold_head = nn.Sequential(
+            nn.Linear(2 * config.hidden, config.threshold_hidden), nn.ReLU(), nn.Linear(config.threshold_hidden, 1)
+        )
+
+    def encode(self, ids: torch.Tensor, lengths: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Relation embeddings v_s (B, 2 hidden) and attention weights (B, T) of padded word ids."""
+        if self.training and self.config.word_dropout > 0:
+            dropped = torch.rand(ids.shape, device=ids.device) < self.config.word_dropout
+            ids = torch.where(dropped & (ids > 0), torch.ones_like(ids), ids)
+        # Packed, so that the backward direction starts at each sentence's last word, not at padding.
+        packed = nn.utils.rnn.pack_padded_sequence(
+            self.embedding(ids), lengths.cpu(), batch_first=True, enforce_sorted=False
+        )
+        states, _ = nn.utils.rnn.pad_packed_sequence(self.lstm(packed)[0], batch_first=True,
+                                                     total_length=ids.shape[1])
+        logits = self.attention(states).squeeze(-1)
+        mask = torch.arange(ids.shape[1], device=ids.device)[None] < lengths[:, None]
+        weights = torch.softmax(logits.masked_fill(~mask, float("-inf")), dim=1)
+        return (weights.unsqueeze(-1) * states).sum(dim=1), weights
+
+    def score_embedded(self, relation: torch.Tensor, subject: torch.Tensor, object_: torch.Tensor) -> torch.Tensor:
+        """Scores S (N,) of spatial features (N, F) given relation embeddings (N, D) or one (D,) for all."""
+        if relation.dim() == 1:
+            relation = relation.expand(subject.shape[0], -1)
+        if self.config.scorer == "mlp":
+            return self.scorer(torch.cat([relation, subject, object_], dim=1)).squeeze(-1)
+        weights = nn.functional.normalize(self.relation_weights(relation), dim=1)
+        return (weights * self.scorer(torch.cat([subject, object_], dim=1))).sum(dim=1)
+
+    def threshold(self, relation: torch.Tensor) -> torch.Tensor:
+        """Predicted thresholds (B,) of relation embeddings: reward = S > threshold."""
+        return self.threshold_head(relation).squeeze(-1)
+
+    def forward(
+        self, ids: torch.Tensor, lengths: torch.Tensor, subject: torch.Tensor, object_: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """(scores S, thresholds) of a batch of (sentence, subject features, object features)."""
+        relation, _ = self.encode(ids, lengths)
+        return self.score_embedded(relation, subject, object_), self.threshold(relation)

@@ -1,0 +1,208 @@
+"""The training loop shared by pretraining and fine-tuning: a contrastive hinge over (positive,
+negative) pairs of one sentence, plus the threshold head's cross-entropy, with resumable state.
+
+Loss of a pair (paper section 3.2, with the sign that makes positives win):
+``max(0, margin - S(v_s, f_s^+, f_o^+) + S(v_s, f_s^-, f_o^-))``. The threshold head sees the score
+detached, ``p(reward) = sigmoid(S - t(v_s))``, and is trained with binary cross-entropy (positives 1,
+negatives 0), so it learns where to cut the score without bending the score itself.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch.nn import functional as F  # noqa: N812
+
+from narrated.reward.features import spatial_features
+from narrated.reward.scenes import BoxExamples
+
+
+@dataclass
+class PairSet:
+    """Training pairs: each a sentence, a positive configuration and a negative one.
+
+    Attributes:
+        sentences: the unique sentences.
+        sentence_index: (P,) index into `sentences` of each pair.
+        positive: (P, 2F) features [subject, object] of the positive configuration.
+        negative: (P, 2F) features of the negative configuration.
+    """
+
+    sentences: list[str]
+    sentence_index: np.ndarray
+    positive: np.ndarray
+    negative: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.sentence_index)
+
+
+def example_features(examples: BoxExamples, with_size: bool) -> np.ndarray:
+    """(N, 2F) float32 features ``[f_subject, f_object]`` of every row."""
+    if len(examples) == 0:
+        return np.zeros((0, 2 * (7 if with_size else 5)), dtype=np.float32)
+    subject = spatial_features(examples.subject_boxes, examples.image_size, with_size)
+    obj = spatial_features(examples.object_boxes, examples.image_size, with_size)
+    return np.concatenate([subject, obj], axis=1)
+
+
+@dataclass(frozen=True)
+class TrainSettings:
+    """Optimisation settings.
+
+    Attributes:
+        epochs: passes over the pairs.
+        batch_size: pairs per step.
+        lr: Adam learning rate.
+        margin: hinge margin.
+        weight_decay: Adam weight decay.
+        seed: seed of shuffling, negative sampling and initialisation.
+    """
+
+    epochs: int = 30
+    batch_size: int = 64
+    lr: float = 3e-3
+    margin: float = 1.0
+    weight_decay: float = 1e-5
+    seed: int = 0
+
+
+def pair_loss(model, vocab, pairs: PairSet, index: np.ndarray, margin: float) -> tuple[torch.Tensor, dict]:
+    """Hinge + threshold cross-entropy of the pairs at `index`; returns (loss, metrics)."""
+    unique, inverse = np.unique(pairs.sentence_index[index], return_inverse=True)
+    ids, lengths = vocab.encode([pairs.sentences[i] for i in unique])
+    relation, _ = model.encode(torch.from_numpy(ids), torch.from_numpy(lengths))
+    relation = relation[torch.from_numpy(inverse.reshape(-1))]
+    half = pairs.positive.shape[1] // 2
+    positive = torch.from_numpy(pairs.positive[index])
+    negative = torch.from_numpy(pairs.negative[index])
+    s_pos = model.score_embedded(relation, positive[:, :half], positive[:, half:])
+    s_neg = model.score_embedded(relation, negative[:, :half], negative[:, half:])
+    hinge = F.relu(margin - s_pos + s_neg).mean()
+    threshold = model.threshold(relation)
+    logits = torch.cat([s_pos.detach() - threshold, s_neg.detach() - threshold])
+    targets = torch.cat([torch.ones_like(s_pos), torch.zeros_like(s_neg)])
+    bce = F.binary_cross_entropy_with_logits(logits, targets)
+    ranked = (s_pos > s_neg).float().mean().item()
+    return hinge + bce, {"hinge": hinge.item(), "threshold_bce": bce.item(), "pair_accuracy": ranked}
+
+
+def train(
+    model,
+    vocab,
+    sample_pairs: Callable[[np.random.Generator], PairSet],
+    settings: TrainSettings,
+    run_dir: Path | None = None,
+    resume_from: Path | None = None,
+    progress: bool = True,
+    on_epoch: Callable[[int, dict], None] | None = None,
+) -> list[dict[str, float]]:
+    """Train `model` in place; returns one metrics dict per epoch.
+
+    Args:
+        model: the relation module.
+        vocab: its vocabulary.
+        sample_pairs: draws an epoch's pairs (fixed hard negatives ignore the generator).
+        settings: optimisation settings.
+        run_dir: TensorBoard log folder (None: no logs).
+        resume_from: a checkpoint folder with ``trainer.*`` state to continue from.
+        progress: show a progress bar over epochs.
+        on_epoch: called after each epoch with (epoch number, metrics) -- e.g. to checkpoint.
+    """
+    from tqdm import tqdm
+
+    torch.manual_seed(settings.seed)
+    rng = np.random.default_rng(settings.seed)
+    optimizer = torch.optim.Adam(model.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
+    history: list[dict[str, float]] = []
+    start = 0
+    if resume_from is not None and (Path(resume_from) / "trainer.json").is_file():
+        start, history, rng = load_trainer_state(Path(resume_from), optimizer)
+    writer = _writer(run_dir, settings)
+    model.train()
+    for epoch in tqdm(range(start, settings.epochs), desc="epochs", disable=not progress, initial=start,
+                      total=settings.epochs):
+        pairs = sample_pairs(rng)
+        order = rng.permutation(len(pairs))
+        totals: dict[str, float] = {}
+        began = time.perf_counter()
+        for first in range(0, len(order), settings.batch_size):
+            loss, metrics = pair_loss(model, vocab, pairs, order[first : first + settings.batch_size], settings.margin)
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            for key, value in metrics.items():
+                totals[key] = totals.get(key, 0.0) + value
+        steps = max(1, -(-len(order) // settings.batch_size))
+        metrics = {key: value / steps for key, value in totals.items()} | {"seconds": time.perf_counter() - began}
+        history.append(metrics)
+        if writer is not None:
+            for key, value in metrics.items():
+                writer.add_scalar(f"train/{key}", value, epoch + 1)
+        if on_epoch is not None:
+            on_epoch(epoch + 1, {"optimizer": optimizer, "history": history, "rng": rng})
+    if writer is not None:
+        writer.close()
+    model.eval()
+    return history
+
+
+def _writer(run_dir: Path | None, settings: TrainSettings):
+    if run_dir is None:
+        return None
+    from torch.utils.tensorboard import SummaryWriter
+
+    writer = SummaryWriter(str(run_dir))
+    writer.add_text("hyperparameters", json.dumps(settings.__dict__, indent=1))
+    return writer
+
+
+def save_trainer_state(folder: Path, epoch: int, optimizer, history: list[dict], rng: np.random.Generator) -> None:
+    """Write the optimizer moments, epoch, history and RNG state beside a checkpoint (for `--resume`)."""
+    from safetensors.torch import save_file
+
+    from narrated.demos.format import atomic_path, write_json
+
+    tensors: dict[str, torch.Tensor] = {}
+    scalars: dict[str, Any] = {}
+    for param_id, state in optimizer.state_dict()["state"].items():
+        for key, value in state.items():
+            name = f"{param_id}.{key}"
+            if torch.is_tensor(value):
+                tensors[name] = value.detach().cpu().contiguous().reshape(value.shape)
+            else:
+                scalars[name] = value
+    tensors["torch_rng"] = torch.get_rng_state()
+    with atomic_path(folder / "trainer.safetensors") as tmp:
+        save_file(tensors, str(tmp))
+    write_json(folder / "trainer.json", {
+        "epoch": epoch,
+        "history": history,
+        "numpy_rng": rng.bit_generator.state,
+        "param_groups": optimizer.state_dict()["param_groups"],
+        "scalars": scalars,
+    })
+
+
+def load_trainer_state(folder: Path, optimizer) -> tuple[int, list[dict], np.random.Generator]:
+    """Restore what `save_trainer_state` wrote; returns (epoch done, history, numpy generator)."""
+    from safetensors.torch import load_file
+
+    record = json.loads((folder / "trainer.json").read_text(encoding="utf-8"))
+    tensors = load_file(str(folder / "trainer.safetensors"))
+    torch.set_rng_state(tensors.pop("torch_rng"))
+    state: dict[int, dict[str, Any]] = {}
+    for name, value in [*tensors.items(), *record["scalars"].items()]:
+        param_id, key = name.split(".", 1)
+        state.setdefault(int(param_id), {})[key] = value
+    optimizer.load_state_dict({"state": state, "param_groups": record["param_groups"]})
+    rng = np.random.default_rng()
+    rng.bit_generator.state = record["numpy_rng"]
+    return int(record["epoch"]), list(record["history"]), rng
