@@ -1,0 +1,357 @@
+"""``narrated/PlaceObject-v0``: put the held subject inside a container with four discrete moves.
+
+The task of the paper's section 4.2. A Kuka IIWA holds the subject with its centre
+`HOLD_HEIGHT` = 20 cm above the table, starting over the middle of the workspace region; a container
+is placed uniformly in the `REGION_SIZE` = 15 x 40 cm region (x: forward/backward, y: left/right) with
+a uniformly random yaw, facing up. Four actions move the gripper: 0 forward (+x, away from the robot),
+1 backward (-x), 2 left (+y), 3 right (-y). After `EPISODE_STEPS` = 5 moves the gripper opens, the
+subject falls, physics settles, and the episode terminates; success is the ground-truth ``in`` rule.
+
+Step schedule (coarse to fine). With one fixed step size the 4^5 sequences cannot both span +-20 cm
+and land within a centimetre of an arbitrary container centre, so step t moves by its own distance,
+different along x and y (`STEP_SCHEDULE`, in metres)::
+
+    step            1      2      3      4      5
+    forward/back  6.3    4.6    3.1    1.1    0.6   cm
+    left/right   14.5    9.9    5.5    3.3    1.9   cm
+
+The schedule was found by minimising the largest distance from any point of the region to the nearest
+of the 1024 release points (0.81 cm); the step index is part of every observation, so the policy
+knows which step size its next move has. ``benchmarks/policy_oracle.py`` measures the resulting ceiling.
+
+Objects: the subjects that fit the ~5 cm containers (`SUBJECTS`), and only the ~5 x 5 cm containers
+(`CONTAINERS`: box and bowl seen, basket unseen; the 11 x 8 cm tray is left out). Each episode is a
+function of its episode seed (`sample_episode`); training draws episode seeds below
+`TEST_SEED_START`, evaluation uses seeds from it upward, so train and test episodes never coincide.
+
+Observations (``obs_mode``):
+
+* ``"object"``: the ordered object-factorized state, float32 (16,): the subject's then the container's
+  box on the current render (centre x, centre y, width, height, all / image size, and a visible flag),
+  then a one-hot of the step index (T + 1 entries).
+* ``"rgb"``: a dict with ``"rgb"``, the 72 x 72 x 3 uint8 render, and ``"step"``, the same one-hot.
+
+Both use the workspace camera `WORKSPACE_CAMERA`, which sees the held subject anywhere it can go (the
+scene's default camera, which the reward detector is trained on, cuts it off at 20 cm height); the
+learned reward scores the final render of the default camera.
+
+Rewards come from a `narrated.policy.rewards.RewardProvider` (oracle R_gt or learned R_d), shaped by the
+distance to its goal position unless ``shaped=False``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from narrated.goals import Goal
+
+EPISODE_STEPS = 5
+HOLD_HEIGHT = 0.20
+REGION_CENTRE = (0.0, 0.0)
+REGION_SIZE = (0.15, 0.40)
+#: (forward/backward, left/right) move of each step, metres.
+STEP_SCHEDULE: tuple[tuple[float, float], ...] = (
+    (0.063, 0.145),
+    (0.046, 0.099),
+    (0.031, 0.055),
+    (0.011, 0.033),
+    (0.006, 0.019),
+)
+ACTIONS = ("forward", "backward", "left", "right")
+#: Unit direction (x, y) of each action.
+DIRECTIONS = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+SUBJECTS = {"seen": ("cube", "ball", "orange", "lego", "mug", "duck"), "unseen": ("can", "domino", "teddy")}
+CONTAINERS = {"seen": ("box", "bowl"), "unseen": ("basket",)}
+TEST_SEED_START = 1_000_000_000
+OBS_IMAGE_SIZE = 72
+BOX_RENDER_SIZE = 128
+OBJECT_FEATURES = 2 * 5 + EPISODE_STEPS + 1
+
+
+def workspace_camera(width: int, height: int):
+    """The observation camera: behind the default one, higher, looking at the workspace (sees 0-23 cm up)."""
+    from narrated.sim.camera import Camera
+
+    return Camera(width, height, eye=(0.7, 0.0, 0.6), target=(0.0, 0.0, 0.08), fov=45.0)
+
+
+@dataclass(frozen=True)
+class Task:
+    """What to put where, without the layout: the instruction's nouns resolved to catalogue assets.
+
+    Attributes:
+        subject: catalogue name of the object to place.
+        container: catalogue name of the container.
+        container_color: colour of the container (named in the sentence).
+        subject_color: colour of the subject (None: the asset's default).
+    """
+
+    subject: str
+    container: str
+    container_color: str
+    subject_color: str | None = None
+
+    @property
+    def goal(self) -> Goal:
+        return Goal(self.subject, "in", f"{self.container_color} {self.container}")
+
+    @property
+    def sentence(self) -> str:
+        return f"put the {self.subject} inside the {self.container_color} {self.container}"
+
+
+@dataclass(frozen=True)
+class Episode:
+    """One episode's layout, a pure function of its seed (see `sample_episode`).
+
+    Attributes:
+        seed: the episode seed.
+        task: subject, container and colours.
+        container_xy: container centre on the table (m).
+        container_yaw: container yaw (rad).
+    """
+
+    seed: int
+    task: Task
+    container_xy: tuple[float, float]
+    container_yaw: float
+
+
+def sample_episode(seed: int, split: str = "seen", task: Task | None = None) -> Episode:
+    """The episode of a seed: the task (unless given) from `split`'s assets, then the container's pose."""
+    from narrated.sim.assets import COLORS
+
+    if split not in SUBJECTS:
+        raise ValueError(f"split must be 'seen' or 'unseen', got {split!r}")
+    rng = np.random.default_rng(seed)
+    colors = sorted(COLORS)
+    drawn = Task(
+        subject=str(rng.choice(SUBJECTS[split])),
+        container=str(rng.choice(CONTAINERS[split])),
+        container_color=str(rng.choice(colors)),
+    )
+    offset = (rng.uniform(-0.5, 0.5, size=2) * np.asarray(REGION_SIZE)).tolist()
+    yaw = float(rng.uniform(0.0, 2 * np.pi))
+    xy = (REGION_CENTRE[0] + offset[0], REGION_CENTRE[1] + offset[1])
+    return Episode(seed, task or drawn, xy, yaw)
+
+
+def release_offsets(actions: np.ndarray) -> np.ndarray:
+    """Gripper displacement (x, y) after each action sequence of `actions` (N, T) -> (N, 2), in metres."""
+    actions = np.asarray(actions)
+    schedule = np.asarray(STEP_SCHEDULE)[: actions.shape[-1]]
+    return (DIRECTIONS[actions] * schedule[None]).sum(axis=1)
+
+
+def observation_space(obs_mode: str) -> spaces.Space:
+    """The observation space of an observation mode ("object" or "rgb")."""
+    step = spaces.Box(0.0, 1.0, shape=(EPISODE_STEPS + 1,), dtype=np.float32)
+    if obs_mode == "object":
+        return spaces.Box(0.0, 1.0, shape=(OBJECT_FEATURES,), dtype=np.float32)
+    if obs_mode == "rgb":
+        image = spaces.Box(0, 255, shape=(OBS_IMAGE_SIZE, OBS_IMAGE_SIZE, 3), dtype=np.uint8)
+        return spaces.Dict({"rgb": image, "step": step})
+    raise ValueError(f"obs_mode must be 'object' or 'rgb', got {obs_mode!r}")
+
+
+def box_features(box: tuple[float, float, float, float] | None, image_size: tuple[int, int]) -> np.ndarray:
+    """(centre x, centre y, width, height) / image size and a visible flag; zeros when not visible."""
+    if box is None:
+        return np.zeros(5, dtype=np.float32)
+    width, height = image_size
+    x1, y1, x2, y2 = box
+    return np.array([(x1 + x2) / 2 / width, (y1 + y2) / 2 / height, (x2 - x1) / width, (y2 - y1) / height, 1.0],
+                    dtype=np.float32)
+
+
+class PlaceObjectEnv(gym.Env):
+    """Put the held subject inside the container (see the module docstring).
+
+    Args:
+        obs_mode: "object" (object-factorized state) or "rgb" (72 x 72 image).
+        split: "seen" or "unseen" assets.
+        reward: "oracle" (R_gt), "learned" (R_d; needs a reward detector) or a `RewardProvider`.
+        shaped: add the distance shaping to the binary reward (False: the binary-only ablation).
+        task: a fixed task (subject, container, colours); drawn from `split` per episode if None.
+        scorer: the reward detector for ``reward="learned"``; `RewardDetector.load()` if None.
+        synthesis_samples: placements analysis-by-synthesis samples per episode (learned reward).
+        render_mode: None or "rgb_array" (the workspace camera at 256 x 256, for videos).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
+
+    def __init__(
+        self,
+        obs_mode: str = "object",
+        split: str = "seen",
+        reward="oracle",
+        shaped: bool = True,
+        task: Task | None = None,
+        scorer=None,
+        synthesis_samples: int = 32,
+        render_mode: str | None = None,
+    ) -> None:
+        from narrated.policy.rewards import make_reward
+        from narrated.sim import TabletopScene
+
+        self.observation_space = observation_space(obs_mode)
+        self.action_space = spaces.Discrete(len(ACTIONS))
+        if split not in SUBJECTS:
+            raise ValueError(f"split must be 'seen' or 'unseen', got {split!r}")
+        self.obs_mode, self.split, self.task, self.shaped = obs_mode, split, task, shaped
+        self.render_mode = render_mode
+        self.reward_provider = make_reward(reward, scorer=scorer, samples=synthesis_samples)
+        self.scene = TabletopScene(image_size=(BOX_RENDER_SIZE, BOX_RENDER_SIZE))
+        self._box_camera = workspace_camera(BOX_RENDER_SIZE, BOX_RENDER_SIZE)
+        self._rgb_camera = workspace_camera(OBS_IMAGE_SIZE, OBS_IMAGE_SIZE)
+        self._bodies: dict[str, int] = {}
+        self.episode: Episode | None = None
+        self.subject: int | None = None
+        self.container: int | None = None
+        self.goal_position: np.ndarray | None = None
+        self._t = 0
+        self._last_view = None
+
+    # --------------------------------------------------------------------------------------- gym API
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Start an episode: `seed` is its episode seed; without one, draw a training seed from `np_random`."""
+        super().reset(seed=seed)
+        episode_seed = seed if seed is not None else int(self.np_random.integers(0, TEST_SEED_START))
+        self.episode = sample_episode(episode_seed, self.split, self.task)
+        self._layout(self.episode)
+        self.goal_position = self.reward_provider.goal(self.scene, self.episode, self.subject, self.container)
+        self._hold()
+        self._t = 0
+        self._distance = self._goal_distance()
+        return self._get_obs(), self._get_info()
+
+    def step(self, action):
+        if self.episode is None:
+            raise RuntimeError("call reset() before step()")
+        if self._t >= EPISODE_STEPS:
+            raise RuntimeError("the episode has terminated; call reset()")
+        self.move(int(action))
+        self._t += 1
+        terminated = self._t == EPISODE_STEPS
+        binary = 0.0
+        if terminated:
+            self.drop()
+            success = self.reward_provider.success(self.scene, self.episode, self.subject, self.container)
+            binary = float(success)
+            self._reward_success = success
+        distance = self._goal_distance()
+        reward = binary
+        if self.shaped:
+            reward += self.reward_provider.shaping_scale * (self._distance - distance)
+        self._distance = distance
+        return self._get_obs(), float(reward), terminated, False, self._get_info()
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        return self.scene.render(segmentation=False, camera=workspace_camera(256, 256)).rgb
+
+    def close(self) -> None:
+        if getattr(self, "scene", None) is not None:
+            self.scene.close()
+            self.scene = None
+
+    # --------------------------------------------------------------------------------------- dynamics
+
+    def move(self, action: int) -> None:
+        """Move the gripper (and the held subject) by step `self._t`'s distance in `action`'s direction."""
+        step = np.asarray(STEP_SCHEDULE[self._t]) * DIRECTIONS[action]
+        target = self._gripper_target + np.array([step[0], step[1], 0.0])
+        self._gripper_target = target
+        self.scene.move_gripper(target, iterations=2)
+
+    def drop(self) -> None:
+        """Open the gripper, let the subject fall and settle; the arm is put back where it released."""
+        self.scene.release()
+        self.scene.settle(max_steps=360)
+        self.scene.move_gripper(self._gripper_target)
+
+    def is_success(self) -> bool:
+        """The ground-truth rule: is the subject in the container?"""
+        return "in" in self.scene.relations(self.subject, self.container)
+
+    # --------------------------------------------------------------------------------------- helpers
+
+    def _body(self, name: str, color: str | None) -> int:
+        # Each asset is loaded once per env; bodies not in the episode wait far below the table.
+        from narrated.sim.assets import COLORS, asset
+
+        scene = self.scene
+        if name not in self._bodies:
+            self._bodies[name] = scene.add_object(name, (0.0, 0.0, -5.0 - len(self._bodies)))
+        handle = self._bodies[name]
+        color = color or asset(name).default_color
+        p = scene._p
+        for link in range(-1, p.getNumJoints(handle, physicsClientId=scene.client)):
+            p.changeVisualShape(handle, link, rgbaColor=COLORS[color], physicsClientId=scene.client)
+        return handle
+
+    def _park(self) -> None:
+        p, cid = self.scene._p, self.scene.client
+        for index, handle in enumerate(self._bodies.values()):
+            # static far away: parked bodies neither fall nor show up in renders
+            self.scene.place(handle, (5.0 + index, 5.0, 0.5))
+            p.changeDynamics(handle, -1, mass=0.0, physicsClientId=cid)
+
+    def _layout(self, episode: Episode) -> None:
+        from narrated.sim.assets import asset
+
+        self.scene.release()
+        self._park()
+        task = episode.task
+        self.container = self._body(task.container, task.container_color)
+        self.subject = self._body(task.subject, task.subject_color)
+        p, cid = self.scene._p, self.scene.client
+        p.changeDynamics(self.subject, -1, mass=asset(task.subject).mass, physicsClientId=cid)
+        self.scene.place(self.container, episode.container_xy, episode.container_yaw)
+
+    def _hold(self) -> None:
+        scene = self.scene
+        scene.place(self.subject, (REGION_CENTRE[0], REGION_CENTRE[1], HOLD_HEIGHT), 0.0)
+        low, high = scene._p.getAABB(self.subject, physicsClientId=scene.client)
+        top = float(high[2])
+        self._gripper_target = np.array([REGION_CENTRE[0], REGION_CENTRE[1], top])
+        scene.move_gripper(self._gripper_target, iterations=2)
+        scene.grasp(self.subject)
+
+    def _goal_distance(self) -> float:
+        centre = self.scene.centre(self.subject)
+        if self._t < EPISODE_STEPS:  # held: horizontal distance, the part the policy controls
+            return float(np.linalg.norm(centre[:2] - self.goal_position[:2]))
+        return float(np.linalg.norm(centre - self.goal_position))
+
+    def _step_one_hot(self) -> np.ndarray:
+        one_hot = np.zeros(EPISODE_STEPS + 1, dtype=np.float32)
+        one_hot[self._t] = 1.0
+        return one_hot
+
+    def _get_obs(self):
+        if self.obs_mode == "rgb":
+            view = self.scene.render(segmentation=False, camera=self._rgb_camera)
+            return {"rgb": view.rgb, "step": self._step_one_hot()}
+        view = self.scene.render(segmentation=True, camera=self._box_camera)
+        size = view.image_size
+        features = [box_features(view.boxes.get(h), size) for h in (self.subject, self.container)]
+        return np.concatenate([*features, self._step_one_hot()]).astype(np.float32)
+
+    def _get_info(self) -> dict:
+        info = {
+            "episode_seed": self.episode.seed,
+            "sentence": self.episode.task.sentence,
+            "step": self._t,
+            "goal_position": self.goal_position.copy(),
+        }
+        if self._t == EPISODE_STEPS:
+            info["is_success"] = self.is_success()
+            info["reward_success"] = bool(self._reward_success)
+        return info

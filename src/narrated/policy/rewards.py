@@ -1,0 +1,120 @@
+"""Reward providers of `PlaceObjectEnv`: the oracle R_gt and the learned R_d, each a binary success plus shaping.
+
+A provider answers two questions per episode: where the subject should end up (`goal`, computed once
+at reset) and whether the final scene achieves the goal (`success`). The env adds the shaping
+``shaping_scale * (d_before - d_after)`` on every step, with ``d`` the distance from the subject's centre
+to the goal (horizontal while held, 3D after the drop); the shaping telescopes over an episode, so the
+return is ``success + shaping_scale * (d_start - d_final)`` and it changes the learning speed, not the
+best policy. ``shaped=False`` in the env keeps only the binary reward (the ablation).
+
+* `OracleReward` (R_gt): success is the ground-truth ``in`` rule; the goal is the true container centre
+  at the height where the subject rests on its floor.
+* `LearnedReward` (R_d): success is the reward detector's binary decision on the final render of the
+  scene's default camera (the camera the detector was trained on); the goal is the analysis-by-synthesis
+  goal (`narrated.policy.synthesis`).
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+#: Return per metre of distance gained towards the goal (the whole workspace is ~0.4 m across).
+SHAPING_SCALE = 5.0
+
+
+@runtime_checkable
+class RelationScorer(Protocol):
+    """What the policy stage needs of a reward detector (`narrated.reward.detector.RewardDetector` has it)."""
+
+    def reward(self, view, sentence: str) -> bool:
+        """The binary reward: does the rendered `view` show `sentence`?"""
+        ...
+
+    def score_boxes_batch(
+        self, sentence: str, subject_boxes: np.ndarray, object_boxes: np.ndarray, image_size: tuple[int, int]
+    ) -> np.ndarray:
+        """Relation scores (N,) of N (subject box, object box) pairs, boxes (N, 4) x1 y1 x2 y2 pixels."""
+        ...
+
+
+class RewardProvider(Protocol):
+    """The env's reward source: a goal position per episode and a binary success at the end."""
+
+    shaping_scale: float
+
+    def goal(self, scene, episode, subject: int, container: int) -> np.ndarray:
+        """Where the subject's centre should end up (world, m), computed once at reset."""
+        ...
+
+    def success(self, scene, episode, subject: int, container: int) -> bool:
+        """The binary reward after the drop."""
+        ...
+
+
+def resting_centre_in(scene, subject: int, container: int) -> np.ndarray:
+    """The subject's centre when it rests on the middle of the container's floor (the oracle goal)."""
+    from narrated.sim.assets import WALL_THICKNESS
+
+    low, high = (np.asarray(v) for v in scene._p.getAABB(subject, physicsClientId=scene.client))
+    base = scene.pose(container)[0]
+    return np.array([base[0], base[1], base[2] + WALL_THICKNESS + (high[2] - low[2]) / 2])
+
+
+class OracleReward:
+    """R_gt: the ground-truth ``in`` rule, shaped by the distance to the true container centre."""
+
+    shaping_scale = SHAPING_SCALE
+
+    def goal(self, scene, episode, subject: int, container: int) -> np.ndarray:
+        return resting_centre_in(scene, subject, container)
+
+    def success(self, scene, episode, subject: int, container: int) -> bool:
+        return "in" in scene.relations(subject, container)
+
+
+class LearnedReward:
+    """R_d: the reward detector on the final render, shaped by the distance to the analysis-by-synthesis goal.
+
+    Args:
+        scorer: a `RelationScorer`; `narrated.RewardDetector.load()` when None.
+        samples: placements analysis-by-synthesis samples per episode.
+    """
+
+    shaping_scale = SHAPING_SCALE
+
+    def __init__(self, scorer: RelationScorer | None = None, samples: int = 32) -> None:
+        from narrated.policy.synthesis import GoalSynthesizer
+
+        self.scorer = scorer if scorer is not None else load_detector()
+        self.synthesizer = GoalSynthesizer(self.scorer, samples=samples)
+
+    def goal(self, scene, episode, subject: int, container: int) -> np.ndarray:
+        return self.synthesizer.goal(episode)
+
+    def success(self, scene, episode, subject: int, container: int) -> bool:
+        return bool(self.scorer.reward(scene.render(segmentation=True), episode.task.sentence))
+
+
+def load_detector() -> RelationScorer:
+    """The trained reward detector, with a clear error while the reward stage is not available."""
+    try:
+        from narrated.reward.detector import RewardDetector
+    except ImportError as error:
+        raise RuntimeError(
+            "the learned reward R_d needs the reward detector (narrated.reward.detector.RewardDetector), "
+            f"which could not be imported ({error}); train one or use --reward oracle"
+        ) from error
+    return RewardDetector.load()
+
+
+def make_reward(reward, scorer: RelationScorer | None = None, samples: int = 32) -> RewardProvider:
+    """A reward provider from a name ("oracle", "learned") or a provider object (returned as is)."""
+    if reward == "oracle":
+        return OracleReward()
+    if reward == "learned":
+        return LearnedReward(scorer, samples=samples)
+    if isinstance(reward, str):
+        raise ValueError(f"reward must be 'oracle' or 'learned', got {reward!r}")
+    return reward

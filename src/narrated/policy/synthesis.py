@@ -1,0 +1,122 @@
+"""Analysis-by-synthesis goals: picture where the subject should be, using only the reward detector.
+
+For an episode's sentence and container pose, `GoalSynthesizer` imports the two objects into its own
+robot-free Bullet scene (the paper's "retrieve 3D models and import them in a physics simulator"),
+samples `samples` physically plausible placements of the subject around the container, renders each
+with the scene's default camera (the detector's), scores the (subject box, container box) pairs with
+the relation module in one batch (identities are known, so only the relation matters), and keeps the
+best placement's centre as the goal. Goals are cached per episode.
+
+Plausible placements: the subject upright (as the gripper holds it), its centre uniform in a disc of
+`radius` around the container; a placement whose footprint lies wholly inside the container's inner
+footprint rests on the container's floor, one wholly outside its outer footprint rests on the table,
+one that would straddle a wall is discarded.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+class GoalSynthesizer:
+    """Analysis-by-synthesis goal positions for `PlaceObjectEnv` episodes.
+
+    Args:
+        scorer: a `narrated.policy.rewards.RelationScorer`.
+        samples: placements tried per episode.
+        radius: sampling disc radius around the container centre (m).
+        render_size: side of the square renders (pixels); the default camera's geometry.
+        cache_size: episodes whose goals are kept.
+    """
+
+    def __init__(self, scorer, samples: int = 32, radius: float = 0.08, render_size: int = 96,
+                 cache_size: int = 4096) -> None:
+        self.scorer, self.samples, self.radius, self.render_size = scorer, samples, radius, render_size
+        self.cache_size = cache_size
+        self._cache: dict[tuple, np.ndarray] = {}
+        self._scene = None
+        self._bodies: dict[str, int] = {}
+
+    def goal(self, episode) -> np.ndarray:
+        """The synthesized goal (subject centre, world m) of an episode; cached."""
+        key = (episode.seed, episode.task, episode.container_xy, episode.container_yaw)
+        if key not in self._cache:
+            if len(self._cache) >= self.cache_size:
+                self._cache.pop(next(iter(self._cache)))
+            centres, scores = self.placements(episode)
+            self._cache[key] = centres[int(np.argmax(scores))]
+        return self._cache[key].copy()
+
+    def placements(self, episode) -> tuple[np.ndarray, np.ndarray]:
+        """The plausible placements (M, 3) tried for an episode and their relation scores (M,)."""
+        scene = self._ensure_scene()
+        task = episode.task
+        container = self._body(task.container)
+        subject = self._body(task.subject)
+        for handle in self._bodies.values():
+            scene.place(handle, (5.0 + handle, 5.0, 0.5))
+        scene.place(container, episode.container_xy, episode.container_yaw)
+        candidates = self._sample(scene, episode, subject, container)
+        subject_boxes, object_boxes, centres = [], [], []
+        for position in candidates:
+            scene.place(subject, tuple(position), 0.0)
+            view = scene.render(segmentation=True)
+            if subject in view.boxes and container in view.boxes:
+                subject_boxes.append(view.boxes[subject])
+                object_boxes.append(view.boxes[container])
+                centres.append(scene.centre(subject))
+        if not centres:
+            raise RuntimeError(f"no plausible placement of {task.subject} is visible (episode {episode.seed})")
+        size = (self.render_size, self.render_size)
+        scores = self.scorer.score_boxes_batch(
+            task.sentence, np.asarray(subject_boxes, float), np.asarray(object_boxes, float), size
+        )
+        return np.asarray(centres), np.asarray(scores, dtype=float)
+
+    def _sample(self, scene, episode, subject: int, container: int) -> list[np.ndarray]:
+        from narrated.sim.assets import WALL_THICKNESS, asset
+
+        spec = asset(episode.task.container)
+        inner_x, inner_y, _ = spec.dims
+        round_ = spec.primitive == "ring"
+        scene.place(subject, (0.0, 0.0, 1.0), 0.0)
+        low, high = (np.asarray(v) for v in scene._p.getAABB(subject, physicsClientId=scene.client))
+        half = (high - low) / 2
+        corners = np.array([[sx * half[0], sy * half[1]] for sx in (-1, 1) for sy in (-1, 1)])
+        rng = np.random.default_rng([episode.seed, 7])
+        angle = rng.uniform(0, 2 * math.pi, self.samples)
+        distance = self.radius * np.sqrt(rng.uniform(0, 1, self.samples))
+        cx, cy = episode.container_xy
+        cos, sin = math.cos(-episode.container_yaw), math.sin(-episode.container_yaw)
+        floor_z = scene.pose(container)[0][2] + WALL_THICKNESS
+        positions = []
+        for a, d in zip(angle, distance, strict=True):
+            centre = np.array([cx + d * math.cos(a), cy + d * math.sin(a)])
+            offsets = centre + corners - (cx, cy)
+            local = np.c_[cos * offsets[:, 0] - sin * offsets[:, 1], sin * offsets[:, 0] + cos * offsets[:, 1]]
+            if round_:
+                reach = np.hypot(local[:, 0], local[:, 1])
+                inside, outside = reach <= inner_x, reach > inner_x + WALL_THICKNESS
+            else:
+                inside = (np.abs(local[:, 0]) <= inner_x) & (np.abs(local[:, 1]) <= inner_y)
+                outside = (np.abs(local[:, 0]) > inner_x + WALL_THICKNESS) | (np.abs(local[:, 1]) > inner_y + WALL_THICKNESS)
+            if inside.all():
+                positions.append(np.array([*centre, floor_z + half[2] + 0.0005]))
+            elif outside.all():
+                positions.append(np.array([*centre, half[2] + 0.0005]))
+        return positions
+
+    def _ensure_scene(self):
+        if self._scene is None:
+            from narrated.sim import TabletopScene
+
+            self._scene = TabletopScene(image_size=(self.render_size, self.render_size), with_robot=False)
+        return self._scene
+
+    def _body(self, name: str) -> int:
+        if name not in self._bodies:
+            self._bodies[name] = self._scene.add_object(name, (5.0, 5.0 + len(self._bodies), 0.5))
+            self._scene._p.changeDynamics(self._bodies[name], -1, mass=0.0, physicsClientId=self._scene.client)
+        return self._bodies[name]
