@@ -1,0 +1,198 @@
+"""`narrated reproduce`: the whole method end to end on built-in defaults, with an HTML report.
+
+Stages (each cached under ``OUT/stages/<name>`` by its configuration; see `narrated.report.stages`):
+
+1. ``data``      generate the narrated demonstration videos (14 by default, as in the paper);
+2. ``rewards``   pretrain on the biased static set, fine-tune with hard negatives, RandomNeg and
+                 HardNeg-from-scratch, and measure Table 1 (seen and unseen objects);
+3. ``figures``   retrieval, attention and score-over-time figures;
+4. ``policies``  train and evaluate the policies (Table 2, learning curves, ablation);
+5. ``report``    ``OUT/report/index.html``: tables beside the paper's, figures, rollout videos,
+                 commands, seeds, versions and each stage's wall time.
+
+``--quick`` (the default) uses smaller budgets so that the run fits in about 15 minutes on 2 cores;
+the report says which. ``--full`` uses the paper's budgets.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+STAGES = ("data", "rewards", "figures", "policies", "report")
+
+
+@dataclass(frozen=True)
+class Config:
+    """Reproduce the paper end to end and write an HTML report."""
+
+    out: Path = Path("outputs/reproduce")
+    """Folder for the stages' outputs (OUT/stages/...), shared caches (OUT/cache) and the report (OUT/report)."""
+    quick: bool = True
+    """Small budgets (about 15 minutes on 2 cores); the report states them. The default."""
+    full: bool = False
+    """The paper's budgets (3 seeds, 14 videos, full training); overrides --quick."""
+    force: tuple[str, ...] = ()
+    """Stages to redo even if cached: data, rewards, figures, policies, report."""
+    seed: int = 0
+    """Base seed of every stage."""
+
+
+def budgets(full: bool) -> dict[str, dict[str, Any]]:
+    """The parameters of each stage, for --quick or --full."""
+    if full:
+        return {
+            "data": {"videos": 14, "seeds": 3, "image_size": 128},
+            "rewards": {"seeds": 3, "videos": 14, "images": 2000, "per_relation": 100, "pretrain_epochs": 30,
+                        "finetune_epochs": 40, "sweep": [0.0, 0.25, 0.5, 0.75, 1.0]},
+            "figures": {},
+            "policies": {"full": True},
+            "report": {},
+        }
+    return {
+        "data": {"videos": 14, "seeds": 1, "image_size": 128},
+        "rewards": {"seeds": 1, "videos": 14, "images": 1000, "per_relation": 100, "pretrain_epochs": 20,
+                    "finetune_epochs": 25, "sweep": [0.0, 0.5, 1.0]},
+        "figures": {},
+        "policies": {"full": False},
+        "report": {},
+    }
+
+
+def run(config: Config) -> None:
+    """Run (or resume) the pipeline with a progress display, then print where the report is."""
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from narrated import __version__
+    from narrated.report.stages import run_pipeline
+
+    console = Console()
+    stages = build_stages(config)
+    with Progress(
+        TextColumn("[bold]{task.fields[stage]:<9}"),
+        BarColumn(),
+        TextColumn("{task.percentage:>3.0f}%"),
+        TimeElapsedColumn(),
+        TextColumn("· about {task.fields[left]} left in all"),
+        console=console,
+    ) as progress:
+        tasks = {s.name: progress.add_task(s.name, total=1.0, stage=s.name, left="?") for s in stages}
+
+        def on_progress(name: str, fraction: float, left: float) -> None:
+            progress.update(tasks[name], completed=fraction)
+            for task in tasks.values():
+                progress.update(task, left=_duration(left))
+
+        # The report is cheap and lives outside its stage folder: always rewrite it.
+        force = tuple(dict.fromkeys((*config.force, "report")))
+        results = run_pipeline(stages, Path(config.out) / "stages", force=force, on_progress=on_progress,
+                               version=__version__)
+    for name, result in results.items():
+        state = "cached" if result.cached else "ran"
+        console.print(f"{name:<9} {state:>6}  {result.wall_s:7.1f} s")
+    console.print(f"[bold green]report:[/] {results['report'].results['index']}")
+
+
+def _duration(seconds: float) -> str:
+    seconds = int(round(seconds))
+    return f"{seconds // 60}m{seconds % 60:02d}s"
+
+
+def build_stages(config: Config):
+    """The pipeline's stages for this configuration."""
+    from narrated.report.stages import Stage
+
+    params = budgets(config.full)
+    shared = {"seed": config.seed, "cache": str(Path(config.out) / "cache"), "mode": "full" if config.full else "quick"}
+    estimates = {"data": 150, "rewards": 240, "figures": 40, "policies": 300, "report": 5}
+    if config.full:
+        estimates = {k: v * 4 for k, v in estimates.items()}
+    runners = {"data": _data, "rewards": _rewards, "figures": _figures, "policies": _policies, "report": _report}
+    depends = {"data": (), "rewards": ("data",), "figures": ("rewards",), "policies": ("rewards",),
+               "report": ("data", "rewards", "figures", "policies")}
+    return [Stage(name, runners[name], {**params[name], **shared}, depends[name], estimates[name]) for name in STAGES]
+
+
+# ---------------------------------------------------------------------------------------------- stages
+
+
+def _data(ctx) -> dict[str, Any]:
+    """Generate the demonstration videos of every reward seed (into the shared cache)."""
+    from narrated.demos.format import NVDDataset
+    from narrated.reward.benchmark import demonstration_dataset
+
+    params = ctx.params
+    datasets, counts = [], {"videos": 0, "demonstrations": 0, "success": 0}
+    for index in range(params["seeds"]):
+        path = demonstration_dataset(Path(params["cache"]), params["videos"], params["seed"] + index, progress=False)
+        data = NVDDataset(path)
+        demos = [d for e in data.episodes for d in e["gt_demos"]]
+        counts["videos"] += len(data)
+        counts["demonstrations"] += len(demos)
+        counts["success"] += sum(d["success"] for d in demos)
+        datasets.append(str(path))
+        ctx.advance((index + 1) / params["seeds"])
+    example = NVDDataset(datasets[0])
+    first = example.video_ids[0]
+    return {"datasets": datasets, **counts, "example_video": str(example.video_path(first)),
+            "example_narration": [c.text for c in example.narration(first)[:6]]}
+
+
+def _reward_config(params: dict[str, Any], out: Path):
+    from narrated.reward.benchmark import Config as BenchmarkConfig
+
+    return BenchmarkConfig(
+        out=out, cache=Path(params["cache"]), seeds=params["seeds"], videos=params["videos"], images=params["images"],
+        sweep=tuple(params["sweep"]), per_relation=params["per_relation"], pretrain_epochs=params["pretrain_epochs"],
+        finetune_epochs=params["finetune_epochs"], figures=False, progress=False,
+    )
+
+
+def _rewards(ctx) -> dict[str, Any]:
+    """Train Pretrained / RandomNeg / HardNeg / HardNeg-scratch per seed and measure Table 1."""
+    from narrated.reward.benchmark import bias_sweep, run_seed, summarise
+    from narrated.reward.report import write_outputs
+
+    config = _reward_config(ctx.params, ctx.folder)
+    began = time.perf_counter()
+    per_seed = []
+    steps = config.seeds + 1
+    for seed in range(config.seeds):
+        per_seed.append(run_seed(config, ctx.params["seed"] + seed))
+        ctx.advance((seed + 1) / steps)
+    sweep = bias_sweep(config) if config.sweep else []
+    rows = summarise(per_seed)
+    write_outputs(ctx.folder, rows, sweep, config, time.perf_counter() - began)
+    first = ctx.folder / f"seed{ctx.params['seed']}"
+    return {
+        "rows": rows,
+        "sweep": sweep,
+        "table_csv": str(ctx.folder / "table.csv"),
+        "table_png": str(ctx.folder / "table1.png"),
+        "pretrained": str(first / "pretrained"),
+        "hardneg": str(first / "hardneg"),
+    }
+
+
+def _figures(ctx) -> dict[str, Any]:
+    from narrated.reward.figures import draw_all
+
+    rewards = ctx.inputs["rewards"]
+    paths = draw_all(Path(rewards["pretrained"]), Path(rewards["hardneg"]), ctx.folder, cache=Path(ctx.params["cache"]))
+    return {"figures": [str(p) for p in paths]}
+
+
+def _policies(ctx) -> dict[str, Any]:
+    from narrated.policy.benchmark import reproduce_stage
+
+    return reproduce_stage(ctx, reward_checkpoint=Path(ctx.inputs["rewards"]["hardneg"]))
+
+
+def _report(ctx) -> dict[str, Any]:
+    from narrated.report.summary import build_report
+
+    index = build_report(ctx, report_folder=Path(ctx.params["cache"]).parent / "report")
+    return {"index": str(index)}
