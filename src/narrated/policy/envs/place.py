@@ -316,12 +316,17 @@ class PlaceObjectEnv(gym.Env):
         self.scene.place(self.container, episode.container_xy, episode.container_yaw)
 
     def _hold(self) -> None:
+        from narrated.sim.scene import ARM_JOINTS
+
         scene = self.scene
         scene.place(self.subject, (REGION_CENTRE[0], REGION_CENTRE[1], HOLD_HEIGHT), 0.0)
         low, high = scene._p.getAABB(self.subject, physicsClientId=scene.client)
         top = float(high[2])
         self._gripper_target = np.array([REGION_CENTRE[0], REGION_CENTRE[1], top])
-        scene.move_gripper(self._gripper_target, iterations=2)
+        # IK starts from the current joints: start every episode from the same ones, for determinism
+        for joint in ARM_JOINTS:
+            scene._p.resetJointState(scene.robot, joint, 0.0, physicsClientId=scene.client)
+        scene.move_gripper(self._gripper_target, iterations=3)
         scene.grasp(self.subject)
 
     def _goal_distance(self) -> float:

@@ -1,0 +1,223 @@
+"""``narrated train-policy``: DQN (Stable-Baselines3) on ``narrated/PlaceObject-v0`` with the paper's settings.
+
+Reads top to bottom: config, env and model setup (or resume), the learning loop with its callbacks
+(learning-curve evaluations, resumable checkpoints, progress bar), saving.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Literal
+
+
+@dataclass(frozen=True)
+class Config:
+    """Train an instructable pick-and-place policy with DQN."""
+
+    obs: Literal["object", "rgb"] = "object"
+    """Observation: the object-factorized state (ObjectPolicyNet) or the 72x72 image (RGBPolicyNet)."""
+    reward: Literal["oracle", "learned"] = "oracle"
+    """R_gt (ground-truth rule + true-centre shaping) or R_d (reward detector + analysis-by-synthesis shaping)."""
+    shaped: bool = True
+    """Add distance shaping to the binary reward (--no-shaped: the binary-only ablation)."""
+    timesteps: int = 10_000
+    """Action selections to train for (5 per episode)."""
+    seed: int = 0
+    """Seed of the network, exploration and training episodes."""
+    learning_rate: float = 1e-3
+    """Adam learning rate (paper: 0.001)."""
+    batch_size: int = 512
+    """Minibatch size (paper: 512)."""
+    train_freq: int = 5
+    """Action selections per gradient step (paper: 5)."""
+    buffer_size: int | None = None
+    """Replay buffer capacity in transitions; None: 100k (object) or 50k (rgb, ~1.6 GB of images)."""
+    learning_starts: int = 1000
+    """Action selections before the first gradient step."""
+    gamma: float = 0.99
+    """Discount factor."""
+    target_update_interval: int = 500
+    """Action selections between target-network updates."""
+    exploration_initial: float = 0.8
+    """Initial exploration rate (paper: 0.8)."""
+    exploration_decay: float = 0.1
+    """Exploration decrement per stair (paper: 0.1)."""
+    exploration_every: int = 1000
+    """Action selections per stair (paper: 1000)."""
+    exploration_final: float = 0.0
+    """Floor of the exploration rate."""
+    n_envs: int = 1
+    """Environments; > 1 runs them in subprocesses (SubprocVecEnv)."""
+    eval_every: int = 0
+    """Evaluate on test episodes every this many action selections for the learning curve (0: never)."""
+    eval_episodes: int = 50
+    """Test episodes per learning-curve point."""
+    synthesis_samples: int = 32
+    """Placements analysis-by-synthesis samples per episode (learned reward)."""
+    checkpoint_every: int = 5000
+    """Action selections between resumable checkpoints (0: none)."""
+    output: Path = Path("checkpoints/policy")
+    """Folder of saved policies; this run goes to output/name."""
+    name: str | None = None
+    """Run name; default obs-reward[-binary]-seedN."""
+    runs_dir: Path = Path("runs")
+    """TensorBoard log root."""
+    progress: bool = True
+    """Show a progress bar."""
+    extra: dict = field(default_factory=dict)
+    """Further keyword arguments for `PaperDQN` (advanced)."""
+
+    def run_name(self) -> str:
+        return self.name or f"{self.obs}-{self.reward}{'' if self.shaped else '-binary'}-seed{self.seed}"
+
+
+@dataclass
+class TrainResult:
+    """What a training run produced.
+
+    Attributes:
+        policy_dir: the saved policy (model.safetensors + config.json).
+        curve: (training episodes, test success) learning-curve points.
+        wall_s: training wall time (s).
+    """
+
+    policy_dir: Path
+    curve: list[tuple[int, float]]
+    wall_s: float
+
+
+def make_env_fn(config: Config, split: str = "seen", rank: int = 0):
+    """A picklable env factory for vectorised training."""
+
+    def make():
+        import gymnasium as gym
+        from stable_baselines3.common.monitor import Monitor
+
+        import narrated.policy.envs  # noqa: F401  (registers the ids)
+
+        env = gym.make("narrated/PlaceObject-v0", obs_mode=config.obs, split=split, reward=config.reward,
+                       shaped=config.shaped, synthesis_samples=config.synthesis_samples)
+        env.reset(seed=config.seed * 1000 + rank)
+        return Monitor(env, info_keywords=("is_success",))
+
+    return make
+
+
+def train(config: Config, scorer=None) -> TrainResult:
+    """Train (or resume) a policy; see `Config`. `scorer` overrides the reward detector (tests)."""
+    import time
+
+    import torch
+    from stable_baselines3.common.utils import set_random_seed
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    from narrated.policy.checkpoint import save_policy
+    from narrated.policy.nets import PaperDQN, policy_kwargs, policy_name
+
+    torch.set_num_threads(1)
+    set_random_seed(config.seed)
+    start = time.time()
+    factories = [make_env_fn(config, rank=i) for i in range(config.n_envs)]
+    if scorer is not None:
+        factories = [_with_scorer(config, scorer)]
+    env = SubprocVecEnv(factories) if config.n_envs > 1 and scorer is None else DummyVecEnv(factories)
+    out = Path(config.output) / config.run_name()
+    resume = out / "resume" / "model.zip"
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    log_dir = Path(config.runs_dir) / f"train-policy__{config.run_name()}__{config.seed}__{stamp}"
+    if resume.exists():
+        model = PaperDQN.load(resume, env=env, tensorboard_log=str(log_dir))
+        if (out / "resume" / "replay_buffer.pkl").exists():
+            model.load_replay_buffer(out / "resume" / "replay_buffer.pkl")
+        print(f"resuming {config.run_name()} from {model.num_timesteps} action selections")
+    else:
+        buffer = config.buffer_size or (50_000 if config.obs == "rgb" else 100_000)
+        model = PaperDQN(
+            policy_name(config.obs), env, learning_rate=config.learning_rate, buffer_size=buffer,
+            learning_starts=config.learning_starts, batch_size=config.batch_size, gamma=config.gamma,
+            train_freq=config.train_freq, gradient_steps=1, target_update_interval=config.target_update_interval,
+            exploration_initial=config.exploration_initial, exploration_decay=config.exploration_decay,
+            exploration_every=config.exploration_every, exploration_final=config.exploration_final,
+            policy_kwargs=policy_kwargs(config.obs), tensorboard_log=str(log_dir), seed=config.seed,
+            device="cpu", **config.extra,
+        )
+    callbacks, curve = _callbacks(config, out, scorer)
+    remaining = max(0, config.timesteps - model.num_timesteps)
+    model.learn(remaining, callback=callbacks, reset_num_timesteps=False, tb_log_name="dqn",
+                progress_bar=config.progress)
+    save_policy(model, out, config.obs, _jsonable(config))
+    env.close()
+    return TrainResult(out, curve, time.time() - start)
+
+
+def _with_scorer(config: Config, scorer):
+    def make():
+        from stable_baselines3.common.monitor import Monitor
+
+        from narrated.policy.envs.place import PlaceObjectEnv
+
+        env = PlaceObjectEnv(obs_mode=config.obs, reward=config.reward, shaped=config.shaped, scorer=scorer,
+                             synthesis_samples=config.synthesis_samples)
+        env.reset(seed=config.seed * 1000)
+        return Monitor(env, info_keywords=("is_success",))
+
+    return make
+
+
+def _callbacks(config: Config, out: Path, scorer):
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+
+    from narrated.policy.envs.place import EPISODE_STEPS, PlaceObjectEnv
+    from narrated.policy.evaluate import evaluate, sb3_actor
+
+    curve: list[tuple[int, float]] = []
+
+    class LearningCurve(BaseCallback):
+        """Test success vs training episodes, every `eval_every` action selections; logged to TensorBoard."""
+
+        def _on_training_start(self) -> None:
+            self.env = PlaceObjectEnv(obs_mode=config.obs, split="seen")  # success by the rule only
+            self.logger.record("hparams/config", str(_jsonable(config)))
+
+        def _on_step(self) -> bool:
+            if config.eval_every and self.num_timesteps % config.eval_every < self.training_env.num_envs:
+                success = evaluate(sb3_actor(self.model), self.env, config.eval_episodes)
+                curve.append((self.num_timesteps // EPISODE_STEPS, success))
+                self.logger.record("eval/test_success_seen", success)
+            return True
+
+        def _on_training_end(self) -> None:
+            self.env.close()
+
+    class Resumable(BaseCallback):
+        """SB3 model + replay buffer under out/resume every `checkpoint_every` action selections."""
+
+        def _on_step(self) -> bool:
+            if config.checkpoint_every and self.num_timesteps % config.checkpoint_every < self.training_env.num_envs:
+                (out / "resume").mkdir(parents=True, exist_ok=True)
+                self.model.save(out / "resume" / "model.zip")
+                self.model.save_replay_buffer(out / "resume" / "replay_buffer.pkl")
+            return True
+
+    return CallbackList([LearningCurve(), Resumable()]), curve
+
+
+def _jsonable(config: Config) -> dict:
+    return {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(config).items()}
+
+
+def run(config: Config) -> None:
+    """The `narrated train-policy` command."""
+    from narrated.policy.envs.place import PlaceObjectEnv
+    from narrated.policy.evaluate import evaluate
+
+    result = train(config)
+    print(f"saved {result.policy_dir} after {result.wall_s:.0f} s")
+    from narrated.policy.checkpoint import load_policy
+
+    policy = load_policy(result.policy_dir)
+    for split in ("seen", "unseen"):
+        env = PlaceObjectEnv(obs_mode=config.obs, split=split)
+        print(f"test success ({split}, 50 episodes): {evaluate(policy.act, env, 50):.2f}")
+        env.close()
