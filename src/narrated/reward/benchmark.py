@@ -42,7 +42,7 @@ class Config:
     """Benchmark images per relation (half positive)."""
     pretrain_epochs: int = 30
     """Pretraining epochs."""
-    finetune_epochs: int = 40
+    finetune_epochs: int = 15
     """Fine-tuning epochs."""
     figures: bool = True
     """Also draw the retrieval, attention and score-over-time figures (seed 0)."""

@@ -32,8 +32,8 @@ class Config:
     """Frames at each end of a demonstration: the first k are negatives, the last k positives."""
     seed: int = 0
     """Seed of initialisation (from scratch), shuffling and negative sampling."""
-    epochs: int = 40
-    """Passes over the pairs."""
+    epochs: int = 15
+    """Passes over the pairs (few: a few hundred segments are memorised if trained longer)."""
     batch_size: int = 64
     """Pairs per optimisation step."""
     lr: float = 2e-3

@@ -1,0 +1,141 @@
+"""Static set, pretraining, fine-tuning, resuming, determinism, the benchmark protocol and the rule."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from narrated.goals import INVERSE_RELATION
+from narrated.reward.scenes import BoxExamples
+
+
+def _synthetic_left_right(count: int, seed: int) -> BoxExamples:
+    """Boxes on a line: the sentence says left or right, the subject box is to that side."""
+    rng = np.random.default_rng(seed)
+    relations = rng.choice(["left of", "right of"], size=count)
+    centre = rng.uniform(40, 88, size=(count, 2))
+    offset = rng.uniform(15, 30, size=count) * np.where(relations == "left of", -1, 1)
+    subject = np.c_[centre[:, 0] + offset - 5, centre[:, 1] - 5, centre[:, 0] + offset + 5, centre[:, 1] + 5]
+    obj = np.c_[centre - 6, centre + 6]
+    return BoxExamples([f"the duck is {r} the box" for r in relations], subject.astype(np.float32),
+                       obj.astype(np.float32), (128, 128), list(relations), np.ones(count, np.float32))
+
+
+def test_training_beats_chance_on_an_easy_synthetic_set(tmp_path):
+    from narrated.reward.detector import RewardDetector
+    from narrated.reward.pretrain import Config, pretrain
+
+    model, vocab, _, history = pretrain(Config(out=tmp_path / "m", epochs=12, runs=None, progress=False),
+                                        static=_synthetic_left_right(400, 0))
+    assert history[-1]["hinge"] < history[0]["hinge"]
+    test = _synthetic_left_right(100, 1)
+    flipped = replace(test, sentences=[f"the duck is {INVERSE_RELATION[r]} the box" for r in test.relations])
+    detector = RewardDetector(model, vocab)
+    right_scores, _ = detector.score_examples(test)
+    wrong_scores, _ = detector.score_examples(flipped)
+    assert (right_scores > wrong_scores).mean() > 0.8
+
+
+def test_static_set_bias_model(static_set):
+    from narrated.reward.static import BiasModel, build_static_set, preferred_relation
+    from narrated.sim.assets import asset
+
+    clean = build_static_set(30, seed=1, bias=BiasModel.from_strength(0.0))
+    assert all(r in t.split("|") for r, t in zip(clean.relations, clean.true_relations, strict=True))
+    assert preferred_relation(asset("duck"), asset("bowl")) == "in"
+    assert preferred_relation(asset("duck"), asset("mug")) == preferred_relation(asset("duck"), asset("mug"))
+    with pytest.raises(ValueError):
+        BiasModel.from_strength(1.5)
+    flipped = build_static_set(40, seed=2, bias=BiasModel(category_bias=0.0, left_right_flip=1.0, front_back_flip=0))
+    for said, truth in zip(flipped.relations, flipped.true_relations, strict=True):
+        if said in ("left of", "right of"):
+            assert INVERSE_RELATION[said] in truth.split("|")
+
+
+def test_same_seed_same_static_set():
+    from narrated.reward.static import build_static_set
+
+    first, second = build_static_set(8, seed=5), build_static_set(8, seed=5)
+    assert first.sentences == second.sentences
+    np.testing.assert_array_equal(first.subject_boxes, second.subject_boxes)
+
+
+def test_pretraining_is_deterministic_and_resumes(tmp_path, static_set):
+    from narrated.reward.checkpoint import load_checkpoint
+    from narrated.reward.pretrain import Config, pretrain
+
+    config = Config(out=tmp_path / "a", epochs=3, runs=None, progress=False)
+    pretrain(config, static=static_set)
+    pretrain(replace(config, out=tmp_path / "b", epochs=1), static=static_set)
+    pretrain(replace(config, out=tmp_path / "b", resume=True), static=static_set)
+    straight, _, _ = load_checkpoint(tmp_path / "a")
+    resumed, _, record = load_checkpoint(tmp_path / "b")
+    assert record["training"]["epochs_done"] == 3
+    for (name, a), (_, b) in zip(straight.state_dict().items(), resumed.state_dict().items(), strict=True):
+        torch.testing.assert_close(a, b, msg=name)
+
+
+def test_demonstration_examples_and_hard_negatives(nvd_dataset):
+    from narrated.reward.pairs import demonstration_examples, hard_negative_pairs
+
+    demos = demonstration_examples(nvd_dataset, k=2)
+    assert demos.segments >= 4
+    assert len(demos.positives) == len(demos.positive_segment) and len(demos.negatives) == len(demos.negative_segment)
+    pairs = hard_negative_pairs(demos, with_size=True)
+    assert pairs.positive.shape == pairs.negative.shape and pairs.positive.shape[1] == 14
+    # the first frames of a demonstration show the pair elsewhere than its last frames
+    assert np.abs(pairs.positive - pairs.negative).sum(axis=1).min() > 0
+
+
+@pytest.mark.parametrize("negatives,init", [("hard", True), ("random", True), ("hard", False)])
+def test_finetune_variants_lower_the_loss(tmp_path, nvd_dataset, tiny_checkpoint, negatives, init):
+    from narrated.reward.finetune import Config, finetune
+
+    config = Config(data=nvd_dataset, out=tmp_path / "f", init=tiny_checkpoint if init else None,
+                    negatives=negatives, epochs=6, runs=None, progress=False)
+    _, _, _, history = finetune(config)
+    assert history[-1]["hinge"] < history[0]["hinge"]
+    assert (tmp_path / "f" / "model.safetensors").is_file()
+
+
+def test_random_negatives_need_a_static_set(tmp_path, nvd_dataset):
+    from narrated.reward.finetune import Config, finetune
+
+    with pytest.raises(ValueError, match="static"):
+        finetune(Config(data=nvd_dataset, out=tmp_path / "f", init=None, negatives="random", runs=None,
+                        progress=False))
+
+
+def test_benchmark_images_are_balanced_and_the_rule_is_good():
+    from narrated.reward.evaluation import accuracy_by_relation, build_benchmark
+    from narrated.reward.rule import rule_predictions
+
+    bench = build_benchmark(per_relation=6, seed=0, relations=("in", "left of"))
+    assert len(bench) == 12 and bench.labels.sum() == 6
+    table = accuracy_by_relation(rule_predictions(bench), bench)
+    assert set(table) == {"in", "left of", "avg"} and table["avg"] > 0.5
+
+
+def test_visual_genome_loader(tmp_path):
+    from narrated.reward.visual_genome import load_visual_genome, predicate_relation
+
+    (tmp_path / "image_data.json").write_text(json.dumps([{"image_id": 1, "width": 200, "height": 100}]))
+    box = {"x": 10, "y": 10, "w": 20, "h": 20}
+    (tmp_path / "relationships.json").write_text(json.dumps([{"image_id": 1, "relationships": [
+        {"predicate": "ON", "subject": {**box, "name": "cup"}, "object": {"x": 0, "y": 20, "w": 100, "h": 50,
+                                                                         "names": ["table"]}},
+        {"predicate": "to left of", "subject": {**box, "name": "cat"}, "object": {**box, "x": 100, "name": "dog"}},
+        {"predicate": "wearing", "subject": {**box, "name": "man"}, "object": {**box, "name": "hat"}},
+    ]}]))
+    examples = load_visual_genome(tmp_path)
+    assert examples.relations == ["on", "left of"]
+    assert examples.sentences[0] == "cup on table"
+    np.testing.assert_allclose(examples.subject_boxes[0], [6.4, 12.8, 19.2, 38.4], rtol=1e-5)
+    assert predicate_relation("sitting on") == "on" and predicate_relation("near") is None
+    with pytest.raises(FileNotFoundError):
+        load_visual_genome(Path(tmp_path) / "missing")
