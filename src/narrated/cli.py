@@ -13,6 +13,9 @@ import sys
 
 COMMANDS: dict[str, str] = {
     "generate": "narrated.demos.generate",
+    "train-policy": "narrated.policy.train",
+    "benchmark-policies": "narrated.policy.benchmark",
+    "instruct": "narrated.policy.instruct",
     "pretrain": "narrated.reward.pretrain",
     "finetune": "narrated.reward.finetune",
     "benchmark-rewards": "narrated.reward.benchmark",

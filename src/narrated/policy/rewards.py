@@ -94,7 +94,10 @@ class LearnedReward:
         return self.synthesizer.goal(episode)
 
     def success(self, scene, episode, subject: int, container: int) -> bool:
-        return bool(self.scorer.reward(scene.render(segmentation=True), episode.task.sentence))
+        try:
+            return bool(self.scorer.reward(scene.render(segmentation=True), episode.task.sentence))
+        except ValueError:  # the detector cannot find the subject or the container: no reward
+            return False
 
 
 def load_detector() -> RelationScorer:

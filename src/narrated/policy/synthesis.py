@@ -7,8 +7,8 @@ with the scene's default camera (the detector's), scores the (subject box, conta
 the relation module in one batch (identities are known, so only the relation matters), and keeps the
 best placement's centre as the goal. Goals are cached per episode.
 
-Plausible placements: the subject upright (as the gripper holds it), its centre uniform in a disc of
-`radius` around the container; a placement whose footprint lies wholly inside the container's inner
+Plausible placements: the subject upright (as the gripper holds it), half of the centres uniform in a
+disc of `radius` around the container, half uniform over its opening; a placement whose footprint lies wholly inside the container's inner
 footprint rests on the container's floor, one wholly outside its outer footprint rests on the table,
 one that would straddle a wall is discarded.
 """
@@ -18,6 +18,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+#: A subject whose centre is this far inside the container's inner wall rests on its floor (m).
+INSIDE_MARGIN = 0.005
 
 
 class GoalSynthesizer:
@@ -31,7 +34,7 @@ class GoalSynthesizer:
         cache_size: episodes whose goals are kept.
     """
 
-    def __init__(self, scorer, samples: int = 32, radius: float = 0.08, render_size: int = 96,
+    def __init__(self, scorer, samples: int = 32, radius: float = 0.08, render_size: int = 64,
                  cache_size: int = 4096) -> None:
         self.scorer, self.samples, self.radius, self.render_size = scorer, samples, radius, render_size
         self.cache_size = cache_size
@@ -86,23 +89,30 @@ class GoalSynthesizer:
         half = (high - low) / 2
         corners = np.array([[sx * half[0], sy * half[1]] for sx in (-1, 1) for sy in (-1, 1)])
         rng = np.random.default_rng([episode.seed, 7])
-        angle = rng.uniform(0, 2 * math.pi, self.samples)
-        distance = self.radius * np.sqrt(rng.uniform(0, 1, self.samples))
+        around = self.samples // 2
+        angle = rng.uniform(0, 2 * math.pi, around)
+        distance = self.radius * np.sqrt(rng.uniform(0, 1, around))
         cx, cy = episode.container_xy
-        cos, sin = math.cos(-episode.container_yaw), math.sin(-episode.container_yaw)
+        centres = [np.array([cx + d * math.cos(a), cy + d * math.sin(a)]) for a, d in zip(angle, distance, strict=True)]
+        # the other half over the container's opening, or almost none would rest inside it
+        yaw = episode.container_yaw
+        for lx, ly in rng.uniform(-1, 1, (self.samples - around, 2)) * (inner_x, inner_y):
+            centres.append(np.array([cx + math.cos(yaw) * lx - math.sin(yaw) * ly,
+                                     cy + math.sin(yaw) * lx + math.cos(yaw) * ly]))
+        cos, sin = math.cos(-yaw), math.sin(-yaw)
         floor_z = scene.pose(container)[0][2] + WALL_THICKNESS
         positions = []
-        for a, d in zip(angle, distance, strict=True):
-            centre = np.array([cx + d * math.cos(a), cy + d * math.sin(a)])
+        for centre in centres:
             offsets = centre + corners - (cx, cy)
             local = np.c_[cos * offsets[:, 0] - sin * offsets[:, 1], sin * offsets[:, 0] + cos * offsets[:, 1]]
+            middle = local.mean(axis=0)
             if round_:
-                reach = np.hypot(local[:, 0], local[:, 1])
-                inside, outside = reach <= inner_x, reach > inner_x + WALL_THICKNESS
+                inside = np.hypot(*middle) <= inner_x - INSIDE_MARGIN
+                outside = np.hypot(local[:, 0], local[:, 1]) > inner_x + WALL_THICKNESS
             else:
-                inside = (np.abs(local[:, 0]) <= inner_x) & (np.abs(local[:, 1]) <= inner_y)
+                inside = abs(middle[0]) <= inner_x - INSIDE_MARGIN and abs(middle[1]) <= inner_y - INSIDE_MARGIN
                 outside = (np.abs(local[:, 0]) > inner_x + WALL_THICKNESS) | (np.abs(local[:, 1]) > inner_y + WALL_THICKNESS)
-            if inside.all():
+            if inside:
                 positions.append(np.array([*centre, floor_z + half[2] + 0.0005]))
             elif outside.all():
                 positions.append(np.array([*centre, half[2] + 0.0005]))

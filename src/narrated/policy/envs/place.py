@@ -285,6 +285,7 @@ class PlaceObjectEnv(gym.Env):
     def _body(self, name: str, color: str | None) -> int:
         # Each asset is loaded once per env; bodies not in the episode wait far below the table.
         from narrated.sim.assets import COLORS, asset
+        from narrated.sim.scene import SceneObject
 
         scene = self.scene
         if name not in self._bodies:
@@ -294,6 +295,7 @@ class PlaceObjectEnv(gym.Env):
         p = scene._p
         for link in range(-1, p.getNumJoints(handle, physicsClientId=scene.client)):
             p.changeVisualShape(handle, link, rgbaColor=COLORS[color], physicsClientId=scene.client)
+        scene.objects[handle] = SceneObject(handle, asset(name), color)  # the label renders report
         return handle
 
     def _park(self) -> None:

@@ -1,0 +1,152 @@
+"""``narrated benchmark policies``: the paper's Table 2 (and Figure 6's learning curves) on this machine.
+
+Trains every (network, reward) pair for each seed, evaluates each policy by the ground-truth rule on
+`test_episodes` seen and unseen test episodes, and prints mean +- spread (half the min-max range over
+seeds) beside the paper's numbers. Writes ``table.csv`` (one row per run, appended as runs finish, so
+a cut-short benchmark keeps what it measured), ``learning_curves.png`` and, with ``--ablation``, the
+binary-only vs shaped comparison for ObjectPolicyNet with R_gt.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+PAPER = {
+    ("object", "oracle"): (0.96, 0.78),
+    ("object", "learned"): (0.88, 0.50),
+    ("rgb", "oracle"): (0.71, 0.27),
+    ("rgb", "learned"): (0.71, 0.40),
+}
+NET_NAMES = {"object": "ObjectPolicyNet", "rgb": "RGBPolicyNet"}
+REWARD_NAMES = {"oracle": "R_gt", "learned": "R_d"}
+
+
+@dataclass(frozen=True)
+class Config:
+    """Reproduce Table 2: success of trained policies on seen and unseen objects."""
+
+    obs: tuple[str, ...] = ("object", "rgb")
+    """Networks to train: object (ObjectPolicyNet) and/or rgb (RGBPolicyNet)."""
+    rewards: tuple[str, ...] = ("oracle", "learned")
+    """Rewards: oracle (R_gt) and/or learned (R_d)."""
+    seeds: tuple[int, ...] = (0, 1, 2)
+    """Training seeds (mean +- spread over them)."""
+    timesteps: int = 8000
+    """Action selections per ObjectPolicyNet run."""
+    rgb_timesteps: int = 8000
+    """Action selections per RGBPolicyNet run."""
+    test_episodes: int = 200
+    """Test episodes per split and policy."""
+    curve_every: int = 2000
+    """Action selections between learning-curve points (0: no curves)."""
+    curve_episodes: int = 50
+    """Test episodes per learning-curve point."""
+    ablation: bool = False
+    """Also train ObjectPolicyNet with binary-only R_gt (the shaping ablation)."""
+    output: Path = Path("benchmarks/results/policy")
+    """Folder for table.csv, learning_curves.png and the trained policies."""
+
+
+def run(config: Config) -> None:
+    """The `narrated benchmark policies` command."""
+    import csv
+    import resource
+    import time
+
+    import torch
+
+    from narrated.policy.checkpoint import load_policy
+    from narrated.policy.envs.place import PlaceObjectEnv
+    from narrated.policy.evaluate import evaluate
+    from narrated.policy.train import Config as TrainConfig
+    from narrated.policy.train import train
+
+    torch.set_num_threads(1)
+    out = Path(config.output)
+    out.mkdir(parents=True, exist_ok=True)
+    jobs = [(obs, reward, True) for obs in config.obs for reward in config.rewards]
+    if config.ablation:
+        jobs.append(("object", "oracle", False))
+    started = time.time()
+    rows, curves = [], {}
+    table = out / "table.csv"
+    with table.open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(["net", "reward", "shaped", "seed", "timesteps", "seen", "unseen", "train_s", "peak_rss_gb"])
+        for obs, reward, shaped in jobs:
+            for seed in config.seeds:
+                steps = config.rgb_timesteps if obs == "rgb" else config.timesteps
+                train_config = TrainConfig(obs=obs, reward=reward, shaped=shaped, timesteps=steps, seed=seed,
+                                           eval_every=config.curve_every, eval_episodes=config.curve_episodes,
+                                           output=out / "policies", runs_dir=Path("runs"), progress=False,
+                                           checkpoint_every=0)
+                result = train(train_config)
+                policy = load_policy(result.policy_dir)
+                success = {}
+                for split in ("seen", "unseen"):
+                    env = PlaceObjectEnv(obs_mode=obs, split=split)
+                    success[split] = evaluate(policy.act, env, config.test_episodes)
+                    env.close()
+                peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
+                row = [NET_NAMES[obs], REWARD_NAMES[reward], shaped, seed, steps, success["seen"], success["unseen"],
+                       round(result.wall_s), round(peak, 2)]
+                writer.writerow(row)
+                handle.flush()
+                rows.append(row)
+                curves.setdefault((obs, reward, shaped), []).append(result.curve)
+                print(f"{NET_NAMES[obs]}({REWARD_NAMES[reward]}{'' if shaped else ', binary'}) seed {seed}: "
+                      f"seen {success['seen']:.3f} unseen {success['unseen']:.3f} ({result.wall_s:.0f} s, "
+                      f"peak RSS {peak:.2f} GB)", flush=True)
+    _print_table(rows, time.time() - started)
+    if config.curve_every:
+        _plot(curves, out / "learning_curves.png")
+
+
+def _print_table(rows: list, wall_s: float) -> None:
+    import numpy as np
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=f"Table 2 (measured in {wall_s / 60:.1f} min)")
+    for column in ("policy", "seen", "unseen", "paper seen", "paper unseen", "seeds"):
+        table.add_column(column)
+    groups: dict[tuple, list] = {}
+    for row in rows:
+        groups.setdefault((row[0], row[1], row[2]), []).append(row)
+    inverse_net = {v: k for k, v in NET_NAMES.items()}
+    inverse_reward = {v: k for k, v in REWARD_NAMES.items()}
+    for (net, reward, shaped), group in groups.items():
+        cells = []
+        for column in (5, 6):
+            values = np.array([r[column] for r in group], dtype=float)
+            cells.append(f"{values.mean():.3f} ± {(values.max() - values.min()) / 2:.3f}")
+        paper = PAPER[(inverse_net[net], inverse_reward[reward])] if shaped else ("-", "-")
+        table.add_row(f"{net}({reward}{'' if shaped else ', binary'})", *cells, *map(str, paper), str(len(group)))
+    Console().print(table)
+
+
+def _plot(curves: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    figure, axis = plt.subplots(figsize=(6, 4))
+    for (obs, reward, shaped), runs in curves.items():
+        runs = [r for r in runs if r]
+        if not runs:
+            continue
+        length = min(len(r) for r in runs)
+        episodes = [p[0] for p in runs[0][:length]]
+        success = np.array([[p[1] for p in r[:length]] for r in runs])
+        label = f"{NET_NAMES[obs]}({REWARD_NAMES[reward]}{'' if shaped else ', binary'})"
+        axis.plot(episodes, success.mean(0), marker="o", label=label)
+        axis.fill_between(episodes, success.min(0), success.max(0), alpha=0.2)
+    axis.set_xlabel("training episodes")
+    axis.set_ylabel("test success (seen objects)")
+    axis.set_ylim(0, 1)
+    axis.legend()
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
