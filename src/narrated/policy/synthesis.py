@@ -8,9 +8,10 @@ the relation module in one batch (identities are known, so only the relation mat
 best placement's centre as the goal. Goals are cached per episode.
 
 Plausible placements: the subject upright (as the gripper holds it), half of the centres uniform in a
-disc of `radius` around the container, half uniform over its opening; a placement whose footprint lies wholly inside the container's inner
-footprint rests on the container's floor, one wholly outside its outer footprint rests on the table,
-one that would straddle a wall is discarded.
+disc of `radius` around the container, half uniform over its opening. A placement whose centre lies
+`INSIDE_MARGIN` inside the container's inner footprint rests on the container's floor (an object wider
+than the opening leans on a wall but still counts as in, as the drop tests show); one whose footprint
+lies wholly outside the outer footprint rests on the table; one that would straddle a wall is discarded.
 """
 
 from __future__ import annotations
@@ -111,7 +112,8 @@ class GoalSynthesizer:
                 outside = np.hypot(local[:, 0], local[:, 1]) > inner_x + WALL_THICKNESS
             else:
                 inside = abs(middle[0]) <= inner_x - INSIDE_MARGIN and abs(middle[1]) <= inner_y - INSIDE_MARGIN
-                outside = (np.abs(local[:, 0]) > inner_x + WALL_THICKNESS) | (np.abs(local[:, 1]) > inner_y + WALL_THICKNESS)
+                outer = (inner_x + WALL_THICKNESS, inner_y + WALL_THICKNESS)
+                outside = (np.abs(local[:, 0]) > outer[0]) | (np.abs(local[:, 1]) > outer[1])
             if inside:
                 positions.append(np.array([*centre, floor_z + half[2] + 0.0005]))
             elif outside.all():

@@ -1,0 +1,102 @@
+"""The PlaceObject env: Gymnasium compliance, oracle ceiling, determinism, seed ranges, rewards."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import narrated.policy.envs  # noqa: F401
+from narrated.policy.envs import PLACE_OBJECT_ID
+from narrated.policy.envs.place import (
+    EPISODE_STEPS,
+    HOLD_HEIGHT,
+    REGION_SIZE,
+    TEST_SEED_START,
+    PlaceObjectEnv,
+    sample_episode,
+    workspace_camera,
+)
+from narrated.policy.oracle import plan
+
+
+@pytest.mark.parametrize("obs_mode", ["object", "rgb"])
+def test_check_env(obs_mode):
+    env = gym.make(PLACE_OBJECT_ID, obs_mode=obs_mode)
+    check_env(env.unwrapped, skip_render_check=True)
+    env.close()
+
+
+def test_workspace_camera_sees_region_at_both_heights():
+    camera = workspace_camera(72, 72)
+    half = np.asarray(REGION_SIZE) / 2
+    corners = [(sx * half[0], sy * half[1], z) for sx in (-1, 1) for sy in (-1, 1) for z in (0.0, HOLD_HEIGHT)]
+    pixels = camera.world_to_pixel(np.array(corners))
+    assert (pixels >= 0).all() and (pixels < 72).all()
+
+
+@pytest.mark.parametrize("split", ["seen", "unseen"])
+def test_oracle_rollout_succeeds(split):
+    env = PlaceObjectEnv(split=split)
+    for seed in range(TEST_SEED_START, TEST_SEED_START + 3):
+        env.reset(seed=seed)
+        actions, planned, _ = plan(env)
+        assert planned
+        for action in actions:
+            _, reward, terminated, _, info = env.step(action)
+        assert terminated and info["is_success"] and reward > 0.5
+    env.close()
+
+
+def test_same_seed_same_episode_and_rewards():
+    def rollout():
+        env = PlaceObjectEnv()
+        observation, _ = env.reset(seed=123)
+        rewards = [env.step(a)[1] for a in (0, 2, 3, 1, 2)]
+        env.close()
+        return observation, rewards
+
+    (obs_a, rewards_a), (obs_b, rewards_b) = rollout(), rollout()
+    np.testing.assert_array_equal(obs_a, obs_b)
+    assert rewards_a == rewards_b
+
+
+def test_training_episodes_use_seeds_below_the_test_range():
+    env = PlaceObjectEnv()
+    env.reset(seed=5)
+    seeds = [env.reset()[1]["episode_seed"] for _ in range(20)]
+    assert all(0 <= s < TEST_SEED_START for s in seeds)
+    env.close()
+
+
+def test_splits_use_disjoint_assets():
+    seen = {sample_episode(s, "seen").task for s in range(200)}
+    unseen = {sample_episode(s, "unseen").task for s in range(200)}
+    assert not {t.subject for t in seen} & {t.subject for t in unseen}
+    assert not {t.container for t in seen} & {t.container for t in unseen}
+
+
+def test_binary_only_rewards_are_zero_before_the_drop():
+    env = PlaceObjectEnv(shaped=False)
+    env.reset(seed=TEST_SEED_START)
+    rewards = [env.step(0)[1] for _ in range(EPISODE_STEPS)]
+    assert rewards[:-1] == [0.0] * (EPISODE_STEPS - 1) and rewards[-1] in (0.0, 1.0)
+    env.close()
+
+
+def test_learned_reward_with_stand_in_scorer(stand_in_scorer):
+    env = PlaceObjectEnv(reward="learned", scorer=stand_in_scorer, synthesis_samples=16)
+    _, info = env.reset(seed=TEST_SEED_START)
+    goal = info["goal_position"]
+    assert np.linalg.norm(goal[:2] - np.asarray(env.episode.container_xy)) < 0.03  # the scorer prefers "inside"
+    actions, _, _ = plan(env)
+    for action in actions:
+        *_, info = env.step(action)
+    assert info["is_success"] and isinstance(info["reward_success"], bool)
+    env.close()
+
+
+def test_unknown_reward_is_a_clear_error():
+    with pytest.raises(ValueError, match="reward must be"):
+        PlaceObjectEnv(reward="magic")

@@ -1,0 +1,92 @@
+"""DQN training, checkpoints and the instruct command, on tiny budgets."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from narrated.policy.checkpoint import load_policy
+from narrated.policy.envs.place import TEST_SEED_START, PlaceObjectEnv
+from narrated.policy.instruct import Config as InstructConfig
+from narrated.policy.instruct import InstructionError, instruct, task_from_sentence
+from narrated.policy.nets import PaperDQN
+from narrated.policy.train import Config, train
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    root = tmp_path_factory.mktemp("policy")
+    config = Config(timesteps=60, learning_starts=20, batch_size=16, buffer_size=200, output=root / "out",
+                    runs_dir=root / "runs", progress=False, checkpoint_every=50, eval_every=0)
+    return train(config), config
+
+
+def test_train_policy_smoke(trained):
+    result, config = trained
+    assert (result.policy_dir / "model.safetensors").exists() and (result.policy_dir / "config.json").exists()
+    assert (result.policy_dir / "resume" / "model.zip").exists()
+    assert any(config.runs_dir.iterdir())
+
+
+def test_save_load_gives_same_actions(trained):
+    result, _ = trained
+    a, b = load_policy(result.policy_dir), load_policy(result.policy_dir)
+    env = PlaceObjectEnv()
+    observations = [env.reset(seed=TEST_SEED_START + i)[0] for i in range(5)]
+    env.close()
+    assert [a.act(o) for o in observations] == [b.act(o) for o in observations]
+    model = PaperDQN.load(result.policy_dir / "resume" / "model.zip")
+    # the resumable SB3 model and the safetensors export were saved at different steps; both must act
+    assert all(0 <= int(np.asarray(model.predict(o, deterministic=True)[0])) < 4 for o in observations)
+
+
+def test_rgb_policy_trains_and_loads(tmp_path):
+    config = Config(obs="rgb", timesteps=30, learning_starts=10, batch_size=8, buffer_size=100,
+                    output=tmp_path / "out", runs_dir=tmp_path / "runs", progress=False, checkpoint_every=0)
+    result = train(config)
+    policy = load_policy(result.policy_dir)
+    env = PlaceObjectEnv(obs_mode="rgb")
+    observation, _ = env.reset(seed=TEST_SEED_START)
+    assert 0 <= policy.act(observation) < 4
+    env.close()
+
+
+def test_staircase_exploration():
+    model = PaperDQN("MlpPolicy", "CartPole-v1", learning_starts=10, buffer_size=100)
+    assert [model.staircase_rate(n) for n in (0, 999, 1000, 7999, 8000, 20000)] == pytest.approx(
+        [0.8, 0.8, 0.7, 0.1, 0.0, 0.0]
+    )
+
+
+def test_same_seed_same_training(tmp_path):
+    def weights(name):
+        config = Config(timesteps=40, learning_starts=10, batch_size=8, buffer_size=100, output=tmp_path / name,
+                        runs_dir=tmp_path / "runs", progress=False, checkpoint_every=0)
+        policy = load_policy(train(config).policy_dir)
+        return [p.detach().numpy().copy() for p in policy.q_net.parameters()]
+
+    for a, b in zip(weights("a"), weights("b"), strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_instruct_smoke(trained, tmp_path, stand_in_scorer):
+    result, _ = trained
+    video = tmp_path / "rollout.mp4"
+    outcome = instruct(InstructConfig("put the teddy inside the green basket", policy=result.policy_dir,
+                                      video=video), scorer=stand_in_scorer)
+    assert isinstance(outcome["success"], bool) and isinstance(outcome["detector"], bool)
+    assert len(outcome["actions"]) == 5 and video.stat().st_size > 0
+
+
+@pytest.mark.parametrize(
+    ("sentence", "message"),
+    [
+        ("put the zebra inside the red box", "no object called 'zebra'"),
+        ("put the cube under the red box", "not supported"),
+        ("put the cube on the red box", "not supported"),
+        ("put the cube inside the duck", "not a container"),
+    ],
+)
+def test_instruct_clear_errors(sentence, message):
+    with pytest.raises(InstructionError, match=message):
+        task_from_sentence(sentence)
