@@ -139,3 +139,18 @@ def test_visual_genome_loader(tmp_path):
     assert predicate_relation("sitting on") == "on" and predicate_relation("near") is None
     with pytest.raises(FileNotFoundError):
         load_visual_genome(Path(tmp_path) / "missing")
+
+
+def test_finetuning_from_a_checkpoint_is_deterministic(tmp_path, nvd_dataset, tiny_checkpoint):
+    from narrated.reward.checkpoint import load_checkpoint
+    from narrated.reward.finetune import Config, finetune
+
+    config = Config(data=nvd_dataset, init=tiny_checkpoint, epochs=2, runs=None, progress=False)
+    torch.manual_seed(123)  # the global RNG state must not matter
+    finetune(replace(config, out=tmp_path / "a"))
+    torch.manual_seed(456)
+    finetune(replace(config, out=tmp_path / "b"))
+    first, _, _ = load_checkpoint(tmp_path / "a")
+    second, _, _ = load_checkpoint(tmp_path / "b")
+    for a, b in zip(first.state_dict().values(), second.state_dict().values(), strict=True):
+        torch.testing.assert_close(a, b)

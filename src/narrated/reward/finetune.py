@@ -84,6 +84,8 @@ def initial_model(config: Config, sentences: list[str]):
     from narrated.reward.pretrain import extra_words
     from narrated.reward.vocab import Vocabulary
 
+    # Seeded first: growing the vocabulary initialises the new words' embeddings.
+    torch.manual_seed(config.seed)
     if config.resume and (config.out / "config.json").is_file():
         model, vocab, _ = load_checkpoint(config.out)
         return model.train(), vocab
@@ -91,7 +93,6 @@ def initial_model(config: Config, sentences: list[str]):
         model, vocab, _ = load_checkpoint(config.init)
         return grow_vocabulary(model, vocab, sentences).train(), vocab
     vocab = Vocabulary.build(sentences, extra=extra_words())
-    torch.manual_seed(config.seed)
     return RelationModule(ModelConfig(len(vocab), config.embed_dim, config.hidden)), vocab
 
 
