@@ -16,7 +16,7 @@ different along x and y (`STEP_SCHEDULE`, in metres)::
     left/right   14.5    9.9    5.5    3.3    1.9   cm
 
 The schedule was found by minimising the largest distance from any point of the region to the nearest
-of the 1024 release points (0.81 cm); the step index is part of every observation, so the policy
+of the 1024 release points (0.94 cm; 99th percentile 0.79 cm); the step index is part of every observation, so the policy
 knows which step size its next move has. ``benchmarks/policy_oracle.py`` measures the resulting ceiling.
 
 Objects: the subjects that fit the ~5 cm containers (`SUBJECTS`), and only the ~5 x 5 cm containers
