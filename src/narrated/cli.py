@@ -21,6 +21,7 @@ COMMANDS: dict[str, str] = {
     "benchmark-rewards": "narrated.reward.benchmark",
     "plot": "narrated.reward.plot",
     "ingest": "narrated.demos.ingest",
+    "reproduce": "narrated.report.reproduce",
 }
 
 # Two-word commands, so that `narrated benchmark rewards` reads naturally.
