@@ -22,6 +22,9 @@ from pathlib import Path
 from typing import Any
 
 STAGES = ("data", "rewards", "figures", "policies", "report")
+#: Instructions the trained policy is shown carrying out in the report (the last two name unseen objects).
+INSTRUCTIONS = ("put the duck inside the red box", "place the lego in the blue bowl",
+                "put the teddy bear into the purple basket", "drop the can inside the box")
 
 
 @dataclass(frozen=True)
@@ -48,7 +51,9 @@ def budgets(full: bool) -> dict[str, dict[str, Any]]:
             "rewards": {"seeds": 3, "videos": 14, "images": 2000, "per_relation": 100, "pretrain_epochs": 30,
                         "finetune_epochs": 40, "sweep": [0.0, 0.25, 0.5, 0.75, 1.0]},
             "figures": {},
-            "policies": {"full": True},
+            "policies": {"obs": ["object", "rgb"], "rewards": ["oracle", "learned"], "seeds": [0, 1, 2],
+                         "timesteps": {"object": 8000, "rgb": 8000}, "test_episodes": 200, "curve_every": 2000,
+                         "curve_episodes": 50, "ablation": True, "instructions": INSTRUCTIONS},
             "report": {},
         }
     return {
@@ -56,7 +61,9 @@ def budgets(full: bool) -> dict[str, dict[str, Any]]:
         "rewards": {"seeds": 1, "videos": 14, "images": 1000, "per_relation": 100, "pretrain_epochs": 20,
                     "finetune_epochs": 25, "sweep": [0.0, 0.5, 1.0]},
         "figures": {},
-        "policies": {"full": False},
+        "policies": {"obs": ["object", "rgb"], "rewards": ["oracle", "learned"], "seeds": [0],
+                     "timesteps": {"object": 4000, "rgb": 3000}, "test_episodes": 100, "curve_every": 1000,
+                     "curve_episodes": 30, "ablation": True, "instructions": INSTRUCTIONS},
         "report": {},
     }
 
@@ -186,9 +193,79 @@ def _figures(ctx) -> dict[str, Any]:
 
 
 def _policies(ctx) -> dict[str, Any]:
-    from narrated.policy.benchmark import reproduce_stage
+    """Train each (network, reward) policy, evaluate it on seen and unseen objects, record a few rollouts."""
+    import numpy as np
+    import torch
 
-    return reproduce_stage(ctx, reward_checkpoint=Path(ctx.inputs["rewards"]["hardneg"]))
+    from narrated.policy.benchmark import NET_NAMES, PAPER, REWARD_NAMES, _plot
+    from narrated.policy.checkpoint import load_policy
+    from narrated.policy.envs.place import PlaceObjectEnv
+    from narrated.policy.evaluate import evaluate
+    from narrated.policy.instruct import Config as InstructConfig
+    from narrated.policy.instruct import instruct
+    from narrated.policy.train import Config as TrainConfig
+    from narrated.policy.train import train
+    from narrated.reward.detector import RewardDetector
+
+    torch.set_num_threads(1)
+    params = ctx.params
+    detector = RewardDetector.load(ctx.inputs["rewards"]["hardneg"])
+    jobs = [(obs, reward, True) for obs in params["obs"] for reward in params["rewards"]]
+    if params["ablation"]:
+        jobs.append(("object", "oracle", False))
+    runs, curves, policies = [], {}, {}
+    total = len(jobs) * len(params["seeds"])
+    for obs, reward, shaped in jobs:
+        for seed in params["seeds"]:
+            config = TrainConfig(obs=obs, reward=reward, shaped=shaped, seed=params["seed"] + seed,
+                                 timesteps=params["timesteps"][obs], eval_every=params["curve_every"],
+                                 eval_episodes=params["curve_episodes"], output=ctx.folder / "policies",
+                                 runs_dir=ctx.folder / "runs", progress=False, checkpoint_every=0)
+            result = train(config, scorer=detector if reward == "learned" else None)
+            policy = load_policy(result.policy_dir)
+            success = {}
+            for split in ("seen", "unseen"):
+                env = PlaceObjectEnv(obs_mode=obs, split=split)
+                success[split] = evaluate(policy.act, env, params["test_episodes"])
+                env.close()
+            runs.append({"obs": obs, "reward": reward, "shaped": shaped, "seed": seed, **success,
+                         "train_s": result.wall_s})
+            curves.setdefault((obs, reward, shaped), []).append(result.curve)
+            policies.setdefault((obs, reward, shaped), str(result.policy_dir))
+            ctx.advance(len(runs) / (total + 1))
+    images = []
+    if params["curve_every"]:
+        _plot(curves, ctx.folder / "learning_curves.png")
+        images.append([str(ctx.folder / "learning_curves.png"),
+                       "Test success (seen objects) against training episodes"])
+    rows = []
+    for obs, reward, shaped in jobs:
+        group = [r for r in runs if (r["obs"], r["reward"], r["shaped"]) == (obs, reward, shaped)]
+        cells = []
+        for split in ("seen", "unseen"):
+            values = np.array([r[split] for r in group])
+            cells.append(f"{values.mean():.3f} ± {(values.max() - values.min()) / 2:.3f}")
+        paper = PAPER[(obs, reward)] if shaped else ("", "")
+        name = f"{NET_NAMES[obs]}({REWARD_NAMES[reward]}{'' if shaped else ', binary only'})"
+        rows.append([name, *cells, *paper, len(group)])
+    videos = []
+    best = policies.get(("object", "learned", True)) or next(iter(policies.values()))
+    for index, sentence in enumerate(params["instructions"]):
+        path = ctx.folder / f"rollout_{index}.mp4"
+        outcome = instruct(InstructConfig(sentence=sentence, policy=Path(best), video=path, seed=index),
+                           scorer=detector)
+        videos.append([str(path), f"\"{sentence}\": success by the rule {outcome['success']}, "
+                                  f"reward detector says {outcome['detector']}"])
+    ctx.advance(1.0)
+    header = ["policy", "seen", "unseen", "paper seen", "paper unseen", "seeds"]
+    notes = []
+    if params["mode"] == "quick":
+        notes.append(f"Quick budget: {params['timesteps']['object']} action selections per ObjectPolicyNet run and "
+                     f"{params['timesteps']['rgb']} per RGBPolicyNet run, {len(params['seeds'])} seed(s), "
+                     f"{params['test_episodes']} test episodes per split (the full run uses more).")
+    return {"runs": runs, "notes": notes, "images": images, "videos": videos,
+            "tables": [{"header": header, "rows": rows, "caption": "Success rate by the ground-truth rule "
+                        "(mean ± half the range over seeds), beside the paper's Table 2"}]}
 
 
 def _report(ctx) -> dict[str, Any]:
