@@ -78,3 +78,11 @@ def test_robot_carries_and_releases_an_object():
         world.settle()
         assert world.centre(cube)[2] < 0.03
         assert np.allclose(world.centre(cube)[:2], (0.05, 0.1), atol=0.02)
+
+
+def test_the_kinematic_arm_stays_where_it_was_put_while_physics_runs():
+    with TabletopScene(image_size=(32, 32)) as world:
+        world.move_gripper((0.0, 0.05, 0.2))
+        before = world.gripper_position()
+        world.step(240)
+        assert np.allclose(world.gripper_position(), before, atol=1e-6)

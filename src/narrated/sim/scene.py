@@ -105,6 +105,8 @@ class TabletopScene:
         self.time_step = time_step
         self.objects: dict[int, SceneObject] = {}
         self._held: tuple[int, np.ndarray] | None = None
+        self._arm_pose: list[float] = []
+        self._finger_pose: float = 0.35
         cid = self.client
         p.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=cid)
         p.setGravity(0, 0, -9.81, physicsClientId=cid)
@@ -248,11 +250,26 @@ class TabletopScene:
     # ------------------------------------------------------------------------------------------ physics
 
     def step(self, steps: int = 1) -> None:
-        """Advance physics by `steps` time steps (a held object follows the gripper)."""
+        """Advance physics by `steps` time steps.
+
+        The arm is kinematic: its joints are unpowered (no motors to tune, no collisions), so after each
+        step they are put back where `move_gripper` set them; a held object follows the gripper.
+        """
         for _ in range(steps):
             self._p.stepSimulation(physicsClientId=self.client)
             if self._held is not None:
+                self._pose_arm()
                 self._follow_gripper()
+        # The arm collides with nothing, so where it sagged to between steps changed nothing else.
+        if self.robot is not None and self._held is None:
+            self._pose_arm()
+
+    def _pose_arm(self) -> None:
+        p, cid = self._p, self.client
+        for joint, value in zip(ARM_JOINTS, self._arm_pose, strict=False):
+            p.resetJointState(self.robot, joint, value, physicsClientId=cid)
+        for joint, sign in FINGER_JOINTS.items():
+            p.resetJointState(self.robot, joint, sign * self._finger_pose, physicsClientId=cid)
 
     def settle(self, max_steps: int = 480, speed: float = 0.005, check_every: int = 12) -> int:
         """Step physics until every free body moves slower than `speed` (m/s); returns the steps taken."""
@@ -290,8 +307,8 @@ class TabletopScene:
             joints = p.calculateInverseKinematics(
                 self.robot, END_EFFECTOR_LINK, target, orientation, maxNumIterations=50, physicsClientId=cid
             )
-            for joint, value in zip(ARM_JOINTS, joints[: len(ARM_JOINTS)], strict=True):
-                p.resetJointState(self.robot, joint, value, physicsClientId=cid)
+            self._arm_pose = list(joints[: len(ARM_JOINTS)])
+            self._pose_arm()
         if self._held is not None:
             self._follow_gripper()
 
@@ -299,8 +316,8 @@ class TabletopScene:
         """Open or close the fingers (cosmetic: a held object is attached kinematically)."""
         if self.robot is None:
             return
-        for joint, sign in FINGER_JOINTS.items():
-            self._p.resetJointState(self.robot, joint, sign * (0.35 if is_open else 0.05), physicsClientId=self.client)
+        self._finger_pose = 0.35 if is_open else 0.05
+        self._pose_arm()
 
     def grasp(self, handle: int) -> None:
         """Attach an object to the gripper: it follows the fingertips until `release`."""
