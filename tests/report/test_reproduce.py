@@ -2,8 +2,6 @@
 
 import json
 
-import pytest
-
 from narrated.report import reproduce
 
 _real_budgets = reproduce.budgets
@@ -20,7 +18,6 @@ def _tiny_budgets(full: bool):
     return budgets
 
 
-@pytest.mark.slow
 def test_reproduce_smoke(tmp_path, monkeypatch):
     monkeypatch.setattr(reproduce, "budgets", _tiny_budgets)
     config = reproduce.Config(out=tmp_path / "out")
