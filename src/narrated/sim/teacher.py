@@ -9,9 +9,11 @@ Each demonstration is planned before it is shown: a target placement is sampled 
 relation, the release is simulated from a saved physics state, and the ground-truth rule checks the
 settled result; failed plans are re-sampled (counted in `Demonstration.plan_attempts`). The accepted
 plan is then performed on camera by the arm: the IIWA is moved kinematically along an inverse-
-kinematics path (approach, grasp, lift, carry, lower), the object held rigidly at the fingertips
-(a kinematic hand: physics stepping with a position-controlled arm is ~10x slower to render and adds
-nothing the method sees), then released under real physics and left to settle.
+kinematics path (approach, grasp, lift, carry, lower), the object held rigidly at the fingertips,
+then released under real physics and left to settle. Why kinematic: `benchmarks/generate_speed.py`
+measures a motor-driven arm (position control, 24 physics steps per frame) at about a quarter more
+time per frame than the render alone, which would take the generator under its speed target, while
+the kinematic arm costs next to nothing and looks the same on camera.
 """
 
 from __future__ import annotations
