@@ -100,3 +100,34 @@ def test_learned_reward_with_stand_in_scorer(stand_in_scorer):
 def test_unknown_reward_is_a_clear_error():
     with pytest.raises(ValueError, match="reward must be"):
         PlaceObjectEnv(reward="magic")
+
+
+def test_projected_boxes_match_the_segmentation_boxes():
+    # the default object observation projects 3D bounding boxes; the container's box agrees with the
+    # rendered segmentation box to about a pixel of the 128-pixel image, and both see the same step
+    projected, rendered = PlaceObjectEnv(box_source="projected"), PlaceObjectEnv(box_source="render")
+    for seed in (TEST_SEED_START, TEST_SEED_START + 1):
+        a, _ = projected.reset(seed=seed)
+        b, _ = rendered.reset(seed=seed)
+        assert np.abs(a[5:9] - b[5:9]).max() * 128 < 2.0  # container centre and size, pixels
+        assert np.abs(a[0:2] - b[0:2]).max() * 128 < 2.0  # subject centre
+        np.testing.assert_array_equal(a[-(EPISODE_STEPS + 1):], b[-(EPISODE_STEPS + 1):])
+    projected.close()
+    rendered.close()
+
+
+def test_offset_feature_points_from_subject_to_container():
+    env = PlaceObjectEnv()
+    observation, _ = env.reset(seed=TEST_SEED_START)
+    before = np.abs(observation[10:12]).sum()
+    actions, _, _ = plan(env)
+    for action in actions[:-1]:
+        observation, *_ = env.step(action)
+    # the oracle brings the subject over the container: the (fine) offset shrinks
+    assert np.abs(observation[10:12]).sum() < before
+    env.close()
+
+
+def test_box_source_is_checked():
+    with pytest.raises(ValueError, match="box_source"):
+        PlaceObjectEnv(box_source="lidar")

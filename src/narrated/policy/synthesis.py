@@ -22,6 +22,7 @@ import numpy as np
 
 #: A subject whose centre is this far inside the container's inner wall rests on its floor (m).
 INSIDE_MARGIN = 0.005
+SELECTIONS = ("consensus", "argmax")
 
 
 class GoalSynthesizer:
@@ -33,11 +34,15 @@ class GoalSynthesizer:
         radius: sampling disc radius around the container centre (m).
         render_size: side of the square renders (pixels); the default camera's geometry.
         cache_size: episodes whose goals are kept.
+        select: "consensus" or "argmax" (see the module docstring).
     """
 
     def __init__(self, scorer, samples: int = 32, radius: float = 0.08, render_size: int = 64,
-                 cache_size: int = 4096) -> None:
+                 cache_size: int = 4096, select: str = "consensus") -> None:
+        if select not in SELECTIONS:
+            raise ValueError(f"select must be one of {SELECTIONS}, got {select!r}")
         self.scorer, self.samples, self.radius, self.render_size = scorer, samples, radius, render_size
+        self.select = select
         self.cache_size = cache_size
         self._cache: dict[tuple, np.ndarray] = {}
         self._scene = None
@@ -50,8 +55,20 @@ class GoalSynthesizer:
             if len(self._cache) >= self.cache_size:
                 self._cache.pop(next(iter(self._cache)))
             centres, scores = self.placements(episode)
-            self._cache[key] = centres[int(np.argmax(scores))]
+            self._cache[key] = centres[self.choose(episode.task.sentence, centres, scores)]
         return self._cache[key].copy()
+
+    def choose(self, sentence: str, centres: np.ndarray, scores: np.ndarray) -> int:
+        """The index of the goal among placements `centres` (M, 3) with relation `scores` (M,)."""
+        if self.select == "argmax":
+            return int(np.argmax(scores))
+        threshold = getattr(self.scorer, "threshold", None)
+        accepted = scores > threshold(sentence) if threshold is not None else np.zeros(len(scores), bool)
+        if not accepted.any():
+            accepted = scores >= np.quantile(scores, 0.75)
+        centroid = centres[accepted].mean(axis=0)
+        distance = np.where(accepted, np.linalg.norm(centres - centroid, axis=1), np.inf)
+        return int(np.argmin(distance))
 
     def placements(self, episode) -> tuple[np.ndarray, np.ndarray]:
         """The plausible placements (M, 3) tried for an episode and their relation scores (M,)."""

@@ -31,6 +31,8 @@ class Config:
     """Minibatch size (paper: 512)."""
     train_freq: int = 5
     """Action selections per gradient step (paper: 5)."""
+    gradient_steps: int = 1
+    """Gradient steps per `train_freq` action selections (paper: 1)."""
     buffer_size: int | None = None
     """Replay buffer capacity in transitions; None: 100k (object) or 50k (rgb, ~1.6 GB of images)."""
     learning_starts: int = 1000
@@ -136,7 +138,8 @@ def train(config: Config, scorer=None) -> TrainResult:
         model = PaperDQN(
             policy_name(config.obs), env, learning_rate=config.learning_rate, buffer_size=buffer,
             learning_starts=config.learning_starts, batch_size=config.batch_size, gamma=config.gamma,
-            train_freq=config.train_freq, gradient_steps=1, target_update_interval=config.target_update_interval,
+            train_freq=config.train_freq, gradient_steps=config.gradient_steps,
+            target_update_interval=config.target_update_interval,
             exploration_initial=config.exploration_initial, exploration_decay=config.exploration_decay,
             exploration_every=config.exploration_every, exploration_final=config.exploration_final,
             policy_kwargs=policy_kwargs(config.obs), tensorboard_log=str(log_dir), seed=config.seed,

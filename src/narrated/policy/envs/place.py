@@ -16,8 +16,9 @@ different along x and y (`STEP_SCHEDULE`, in metres)::
     left/right   14.5    9.9    5.5    3.3    1.9   cm
 
 The schedule was found by minimising the largest distance from any point of the region to the nearest
-of the 1024 release points (0.94 cm; 99th percentile 0.79 cm); the step index is part of every observation, so the policy
-knows which step size its next move has. ``benchmarks/policy_oracle.py`` measures the resulting ceiling.
+of the 1024 release points (0.94 cm; 99th percentile 0.79 cm); the step index is part of every
+observation, so the policy knows which step size its next move has. ``benchmarks/policy_oracle.py``
+measures the resulting ceiling.
 
 Objects: the subjects that fit the ~5 cm containers (`SUBJECTS`), and only the ~5 x 5 cm containers
 (`CONTAINERS`: box and bowl seen, basket unseen; the 11 x 8 cm tray is left out). Each episode is a
@@ -26,9 +27,13 @@ function of its episode seed (`sample_episode`); training draws episode seeds be
 
 Observations (``obs_mode``):
 
-* ``"object"``: the ordered object-factorized state, float32 (16,): the subject's then the container's
-  box on the current render (centre x, centre y, width, height, all / image size, and a visible flag),
-  then a one-hot of the step index (T + 1 entries).
+* ``"object"``: the ordered object-factorized state, float32 (18,): the subject's then the container's
+  box in the workspace camera's 128 x 128 image (centre x, centre y, width, height, all / image size,
+  and a visible flag), the container-minus-subject centre offset (`offset_features`), then a one-hot
+  of the step index (T + 1 entries). The boxes come from a perfect detector: by default
+  (``box_source="projected"``) the projection of each object's 3D bounding box (oriented with the
+  body), computed without rendering -- amodal, sub-pixel, ~8x cheaper than an episode's renders;
+  ``box_source="render"`` takes the tight boxes of the segmentation mask of a 128 x 128 render.
 * ``"rgb"``: a dict with ``"rgb"``, the 72 x 72 x 3 uint8 render, and ``"step"``, the same one-hot.
 
 Both use the workspace camera `WORKSPACE_CAMERA`, which sees the held subject anywhere it can go (the
@@ -69,7 +74,10 @@ CONTAINERS = {"seen": ("box", "bowl"), "unseen": ("basket",)}
 TEST_SEED_START = 1_000_000_000
 OBS_IMAGE_SIZE = 72
 BOX_RENDER_SIZE = 128
-OBJECT_FEATURES = 2 * 5 + EPISODE_STEPS + 1
+#: The container-minus-subject box-centre offset is given again, times this, clipped to +-1 (fine offsets).
+OFFSET_SCALE = 10.0
+OBJECT_FEATURES = 2 * 5 + 2 + EPISODE_STEPS + 1
+BOX_SOURCES = ("projected", "render")
 
 
 def workspace_camera(width: int, height: int):
@@ -151,11 +159,34 @@ def observation_space(obs_mode: str) -> spaces.Space:
     """The observation space of an observation mode ("object" or "rgb")."""
     step = spaces.Box(0.0, 1.0, shape=(EPISODE_STEPS + 1,), dtype=np.float32)
     if obs_mode == "object":
-        return spaces.Box(0.0, 1.0, shape=(OBJECT_FEATURES,), dtype=np.float32)
+        low = np.zeros(OBJECT_FEATURES, dtype=np.float32)
+        low[10:12] = -1.0
+        return spaces.Box(low, np.ones(OBJECT_FEATURES, dtype=np.float32), dtype=np.float32)
     if obs_mode == "rgb":
         image = spaces.Box(0, 255, shape=(OBS_IMAGE_SIZE, OBS_IMAGE_SIZE, 3), dtype=np.uint8)
         return spaces.Dict({"rgb": image, "step": step})
     raise ValueError(f"obs_mode must be 'object' or 'rgb', got {obs_mode!r}")
+
+
+def offset_features(subject: np.ndarray, container: np.ndarray) -> np.ndarray:
+    """The container's box centre minus the subject's (normalised), times `OFFSET_SCALE`, clipped to +-1.
+
+    Zeros unless both are visible. A function of the two boxes, given explicitly because a policy needs
+    offsets of ~1 cm (~0.01 of the image) and the raw centres are absolute positions.
+    """
+    if not (subject[4] and container[4]):
+        return np.zeros(2, dtype=np.float32)
+    return np.clip(OFFSET_SCALE * (container[:2] - subject[:2]), -1.0, 1.0).astype(np.float32)
+
+
+def project_box(camera, corners: np.ndarray) -> tuple[float, float, float, float] | None:
+    """The pixel box (x1, y1, x2, y2) of world points (N, 3) seen by `camera`, clipped; None if outside."""
+    pixels = camera.world_to_pixel(corners)
+    x1, y1 = np.clip(pixels.min(axis=0), 0.0, (camera.width, camera.height))
+    x2, y2 = np.clip(pixels.max(axis=0), 0.0, (camera.width, camera.height))
+    if x2 - x1 <= 0.0 or y2 - y1 <= 0.0:
+        return None
+    return float(x1), float(y1), float(x2), float(y2)
 
 
 def box_features(box: tuple[float, float, float, float] | None, image_size: tuple[int, int]) -> np.ndarray:
@@ -180,6 +211,8 @@ class PlaceObjectEnv(gym.Env):
         scorer: the reward detector for ``reward="learned"``; `RewardDetector.load()` if None.
         synthesis_samples: placements analysis-by-synthesis samples per episode (learned reward).
         render_mode: None or "rgb_array" (the workspace camera at 256 x 256, for videos).
+        box_source: "projected" (3D bounding boxes projected, no render) or "render" (segmentation boxes)
+            for the object observation.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
@@ -194,6 +227,7 @@ class PlaceObjectEnv(gym.Env):
         scorer=None,
         synthesis_samples: int = 32,
         render_mode: str | None = None,
+        box_source: str = "projected",
     ) -> None:
         from narrated.policy.rewards import make_reward
         from narrated.sim import TabletopScene
@@ -202,7 +236,11 @@ class PlaceObjectEnv(gym.Env):
         self.action_space = spaces.Discrete(len(ACTIONS))
         if split not in SUBJECTS:
             raise ValueError(f"split must be 'seen' or 'unseen', got {split!r}")
+        if box_source not in BOX_SOURCES:
+            raise ValueError(f"box_source must be one of {BOX_SOURCES}, got {box_source!r}")
         self.obs_mode, self.split, self.task, self.shaped = obs_mode, split, task, shaped
+        self.box_source = box_source
+        self._local_corners: dict[int, np.ndarray] = {}
         self.render_mode = render_mode
         self.reward_provider = make_reward(reward, scorer=scorer, samples=synthesis_samples)
         self.scene = TabletopScene(image_size=(BOX_RENDER_SIZE, BOX_RENDER_SIZE))
@@ -290,6 +328,14 @@ class PlaceObjectEnv(gym.Env):
         scene = self.scene
         if name not in self._bodies:
             self._bodies[name] = scene.add_object(name, (0.0, 0.0, -5.0 - len(self._bodies)))
+            # the 3D bounding box in the body frame (loaded upright, yaw 0), for projected boxes
+            handle = self._bodies[name]
+            low, high = (np.asarray(v) for v in scene._p.getAABB(handle, physicsClientId=scene.client))
+            base = np.asarray(scene._p.getBasePositionAndOrientation(handle, physicsClientId=scene.client)[0])
+            bounds = (low, high)
+            self._local_corners[handle] = np.array(
+                [[bounds[i][0], bounds[j][1], bounds[k][2]] for i in (0, 1) for j in (0, 1) for k in (0, 1)]
+            ) - base
         handle = self._bodies[name]
         color = color or asset(name).default_color
         p = scene._p
@@ -346,10 +392,20 @@ class PlaceObjectEnv(gym.Env):
         if self.obs_mode == "rgb":
             view = self.scene.render(segmentation=False, camera=self._rgb_camera)
             return {"rgb": view.rgb, "step": self._step_one_hot()}
-        view = self.scene.render(segmentation=True, camera=self._box_camera)
-        size = view.image_size
-        features = [box_features(view.boxes.get(h), size) for h in (self.subject, self.container)]
-        return np.concatenate([*features, self._step_one_hot()]).astype(np.float32)
+        size = (BOX_RENDER_SIZE, BOX_RENDER_SIZE)
+        if self.box_source == "render":
+            boxes = self.scene.render(segmentation=True, camera=self._box_camera).boxes
+            features = [box_features(boxes.get(h), size) for h in (self.subject, self.container)]
+        else:
+            features = [box_features(self.projected_box(h), size) for h in (self.subject, self.container)]
+        return np.concatenate([*features, offset_features(*features), self._step_one_hot()]).astype(np.float32)
+
+    def projected_box(self, handle: int) -> tuple[float, float, float, float] | None:
+        """A body's 3D bounding box, posed as the body is now, projected into the workspace camera's image."""
+        p, cid = self.scene._p, self.scene.client
+        position, orientation = p.getBasePositionAndOrientation(handle, physicsClientId=cid)
+        rotation = np.asarray(p.getMatrixFromQuaternion(orientation)).reshape(3, 3)
+        return project_box(self._box_camera, self._local_corners[handle] @ rotation.T + np.asarray(position))
 
     def _get_info(self) -> dict:
         info = {
