@@ -36,10 +36,17 @@ class Config:
     """Passes over the pairs (few: a few hundred segments are memorised if trained longer)."""
     batch_size: int = 64
     """Pairs per optimisation step."""
-    lr: float = 2e-3
-    """Adam learning rate."""
+    lr: float | None = None
+    """Adam learning rate; default 5e-3 from a pretrained --init (its biased left/right must be undone),
+    2e-3 from scratch."""
     margin: float = 1.0
     """Hinge margin between positive and negative frames."""
+    narrated_negatives: int = 3
+    """Also this many negatives per last frame from other demonstrations of the same pair whose narrated
+    relation excludes this one (`narrated.reward.pairs.narrated_negative_pairs`; 0: only the first frames,
+    as in the paper)."""
+    relative: bool = True
+    """Pairwise box features in the scorer (from scratch only; with --init the checkpoint's choice)."""
     embed_dim: int = 32
     """Word embedding size (from scratch only)."""
     hidden: int = 32
@@ -93,7 +100,7 @@ def initial_model(config: Config, sentences: list[str]):
         model, vocab, _ = load_checkpoint(config.init)
         return grow_vocabulary(model, vocab, sentences).train(), vocab
     vocab = Vocabulary.build(sentences, extra=extra_words())
-    return RelationModule(ModelConfig(len(vocab), config.embed_dim, config.hidden)), vocab
+    return RelationModule(ModelConfig(len(vocab), config.embed_dim, config.hidden, relative=config.relative)), vocab
 
 
 def finetune(config: Config, demos=None, static=None):
@@ -105,9 +112,11 @@ def finetune(config: Config, demos=None, static=None):
         static: the static `BoxExamples` for random negatives (read if None and needed).
     """
     from narrated.reward.pairs import (
+        concatenate_pairs,
         demonstration_examples,
         fixed_sampler,
         hard_negative_pairs,
+        narrated_negative_pairs,
         random_negative_sampler,
     )
     from narrated.reward.pretrain import _checkpointer, _run_dir
@@ -122,7 +131,11 @@ def finetune(config: Config, demos=None, static=None):
     model, vocab = initial_model(config, demos.sentences)
     with_size = model.config.with_size
     if config.negatives == "hard":
-        sampler = fixed_sampler(hard_negative_pairs(demos, with_size))
+        pairs = hard_negative_pairs(demos, with_size)
+        if config.narrated_negatives > 0:
+            pairs = concatenate_pairs(pairs, narrated_negative_pairs(demos, with_size, config.narrated_negatives,
+                                                                     config.seed))
+        sampler = fixed_sampler(pairs)
     else:
         if static is None:
             path = config.static or (config.init / "static.npz" if config.init else None)
@@ -131,7 +144,8 @@ def finetune(config: Config, demos=None, static=None):
                                  "with static.npz (written by `narrated pretrain`)")
             static = BoxExamples.load(path)
         sampler = random_negative_sampler(demos.positives, static, with_size)
-    settings = TrainSettings(config.epochs, config.batch_size, config.lr, config.margin, seed=config.seed)
+    lr = config.lr if config.lr is not None else (5e-3 if config.init is not None else 2e-3)
+    settings = TrainSettings(config.epochs, config.batch_size, lr, config.margin, seed=config.seed)
     history = train(model, vocab, sampler, settings, run_dir=_run_dir(config.runs, "finetune", config.out, config.seed),
                     resume_from=config.out if config.resume else None, progress=config.progress,
                     on_epoch=_checkpointer(config.out, model, vocab, "finetune", asdict(config)))

@@ -31,6 +31,10 @@ class ModelConfig:
         with_size: spatial features include box width and height (7 per box, else 5).
         scorer: "bilinear" (CMN-style, default) or "mlp" (an MLP on the concatenation).
         word_dropout: probability that a word is replaced by UNK during training.
+        relative: the geometry input also gets pairwise features computed from the two boxes
+            (`relative_features`: centre and edge offsets, offsets in units of the object's size, and
+            the overlap as a fraction of each box). The per-box features alone make the scorer learn
+            differences of coordinates from a few hundred demonstrations; given them, it generalises.
     """
 
     vocab_size: int
@@ -41,9 +45,36 @@ class ModelConfig:
     with_size: bool = True
     scorer: str = "bilinear"
     word_dropout: float = 0.3
+    relative: bool = False
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+#: Length of `relative_features`.
+RELATIVE_FEATURES = 10
+
+
+def relative_features(subject: torch.Tensor, object_: torch.Tensor) -> torch.Tensor:
+    """Pairwise features (N, 10) of two boxes' CMN features (N, F), F >= 4 (corners in [-1, 1] first).
+
+    Offsets of the centres (x, y), of the bottom edges (where an object meets the table), of the top,
+    left and right edges; the centre-x and bottom offsets in units of the object box's width and
+    height (clipped to [-4, 4]); the intersection as a fraction of the subject's and of the object's box.
+    """
+    sx1, sy1, sx2, sy2 = subject[:, :4].unbind(1)
+    ox1, oy1, ox2, oy2 = object_[:, :4].unbind(1)
+    ow, oh = (ox2 - ox1).clamp_min(1e-3), (oy2 - oy1).clamp_min(1e-3)
+    dx = (sx1 + sx2 - ox1 - ox2) / 2
+    dy = (sy1 + sy2 - oy1 - oy2) / 2
+    inter = (torch.minimum(sx2, ox2) - torch.maximum(sx1, ox1)).clamp_min(0) * (
+        torch.minimum(sy2, oy2) - torch.maximum(sy1, oy1)).clamp_min(0)
+    subject_area = ((sx2 - sx1) * (sy2 - sy1)).clamp_min(1e-6)
+    return torch.stack([
+        dx, dy, sy2 - oy2, sy1 - oy1, sx1 - ox1, sx2 - ox2,
+        (dx / ow).clamp(-4, 4), ((sy2 - oy2) / oh).clamp(-4, 4),
+        inter / subject_area, inter / (ow * oh),
+    ], dim=1)
 
 
 class RelationModule(nn.Module):
@@ -58,7 +89,8 @@ class RelationModule(nn.Module):
         box = feature_size(config.with_size)
         if config.scorer not in ("bilinear", "mlp"):
             raise ValueError(f"scorer must be 'bilinear' or 'mlp', not {config.scorer!r}")
-        geometry_in = 2 * box + (0 if config.scorer == "bilinear" else 2 * config.hidden)
+        geometry_in = 2 * box + (RELATIVE_FEATURES if config.relative else 0)
+        geometry_in += 0 if config.scorer == "bilinear" else 2 * config.hidden
         self.scorer = nn.Sequential(
             nn.Linear(geometry_in, config.scorer_hidden),
             nn.ReLU(),
@@ -91,10 +123,11 @@ class RelationModule(nn.Module):
         """Scores S (N,) of spatial features (N, F) given relation embeddings (N, D) or one (D,) for all."""
         if relation.dim() == 1:
             relation = relation.expand(subject.shape[0], -1)
+        geometry = [subject, object_] + ([relative_features(subject, object_)] if self.config.relative else [])
         if self.config.scorer == "mlp":
-            return self.scorer(torch.cat([relation, subject, object_], dim=1)).squeeze(-1)
+            return self.scorer(torch.cat([relation, *geometry], dim=1)).squeeze(-1)
         weights = nn.functional.normalize(self.relation_weights(relation), dim=1)
-        return (weights * self.scorer(torch.cat([subject, object_], dim=1))).sum(dim=1)
+        return (weights * self.scorer(torch.cat(geometry, dim=1))).sum(dim=1)
 
     def threshold(self, relation: torch.Tensor) -> torch.Tensor:
         """Predicted thresholds (B,) of relation embeddings: reward = S > threshold."""

@@ -134,6 +134,61 @@ def hard_negative_pairs(demos: DemonstrationExamples, with_size: bool) -> PairSe
     return PairSet(sentences, sentence_index, positive[pos_index], negative[neg_index])
 
 
+#: Relations that cannot hold together with each relation (`narrated.sim.relations`: "in" and "on"
+#: exclude every other; a diagonal placement can be both left of and behind, so those are not listed).
+EXCLUSIVE = {
+    "in": ("on", "behind", "in front of", "left of", "right of"),
+    "on": ("in", "behind", "in front of", "left of", "right of"),
+    "left of": ("in", "on", "right of"),
+    "right of": ("in", "on", "left of"),
+    "behind": ("in", "on", "in front of"),
+    "in front of": ("in", "on", "behind"),
+}
+
+
+def narrated_negative_pairs(demos: DemonstrationExamples, with_size: bool, per_positive: int = 3,
+                            seed: int = 0) -> PairSet:
+    """Negatives read from the narration of other demonstrations of the same two objects.
+
+    A last frame of a demonstration narrated "the duck is behind the box" shows the duck *not* in the
+    box, nor in front of it: for each last frame of a demonstration with relation R, up to
+    `per_positive` last frames of other demonstrations of the same pair (the same matched labels) whose
+    relation excludes R (`EXCLUSIVE`) are its negatives. Only the narration is read, never the
+    ground truth; like the first frames they are the same objects, in another configuration.
+    """
+    rng = np.random.default_rng(seed)
+    positive = example_features(demos.positives, with_size)
+    sentences = sorted(set(demos.positives.sentences))
+    lookup = {s: i for i, s in enumerate(sentences)}
+    rows = demos.positives
+    by_pair: dict[str, list[int]] = {}
+    for index, pair in enumerate(rows.pairs):
+        by_pair.setdefault(pair, []).append(index)
+    pos_index, neg_index = [], []
+    for index, (relation, pair) in enumerate(zip(rows.relations, rows.pairs, strict=True)):
+        excluded = EXCLUSIVE.get(relation, ())
+        pool = [j for j in by_pair[pair] if rows.relations[j] in excluded
+                and demos.positive_segment[j] != demos.positive_segment[index]]
+        if not pool:
+            continue
+        chosen = rng.choice(len(pool), size=min(per_positive, len(pool)), replace=False)
+        pos_index += [index] * len(chosen)
+        neg_index += [pool[c] for c in chosen]
+    pos_index, neg_index = np.array(pos_index, dtype=np.int64), np.array(neg_index, dtype=np.int64)
+    sentence_index = np.array([lookup[rows.sentences[i]] for i in pos_index], dtype=np.int64)
+    return PairSet(sentences, sentence_index, positive[pos_index].reshape(len(pos_index), -1),
+                   positive[neg_index].reshape(len(neg_index), -1))
+
+
+def concatenate_pairs(first: PairSet, second: PairSet) -> PairSet:
+    """The pairs of `first` then those of `second` (sentence lists merged)."""
+    sentences = sorted(set(first.sentences) | set(second.sentences))
+    lookup = {s: i for i, s in enumerate(sentences)}
+    index = [np.array([lookup[p.sentences[i]] for i in p.sentence_index], dtype=np.int64) for p in (first, second)]
+    return PairSet(sentences, np.concatenate(index), np.concatenate([first.positive, second.positive]),
+                   np.concatenate([first.negative, second.negative]))
+
+
 def random_negative_sampler(
     positives: BoxExamples, pool: BoxExamples, with_size: bool, exclude_self: bool = True
 ) -> Callable[[np.random.Generator], PairSet]:

@@ -39,6 +39,8 @@ class Config:
     """BiLSTM hidden size per direction."""
     with_size: bool = True
     """Spatial features include box width and height."""
+    relative: bool = True
+    """Pairwise box features in the scorer (`narrated.reward.model.relative_features`)."""
     resume: bool = False
     """Continue an interrupted run from the trainer state saved in `out`."""
     runs: Path = Path("runs")
@@ -84,7 +86,8 @@ def pretrain(config: Config, static=None):
         raise ValueError("pretraining needs at least two static images")
     vocab = Vocabulary.build(static.sentences, extra=extra_words())
     torch.manual_seed(config.seed)
-    model = RelationModule(ModelConfig(len(vocab), config.embed_dim, config.hidden, with_size=config.with_size))
+    model = RelationModule(ModelConfig(len(vocab), config.embed_dim, config.hidden, with_size=config.with_size,
+                                         relative=config.relative))
     resume = config.out if config.resume else None
     if resume is not None and (config.out / "config.json").is_file():
         from narrated.reward.checkpoint import load_checkpoint

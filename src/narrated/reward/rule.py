@@ -1,21 +1,46 @@
 """A hand-written geometric rule on the same 2D boxes the relation module sees (the benchmark's ceiling).
 
-It knows what the learned module must discover: the camera looks across the table from its near side,
-so "behind" is higher in the image (the box's bottom edge, where the object meets the table, is
-nearer the top), "left of" is smaller x, and depth is foreshortened by about the sine of the camera's
-elevation (~0.69). "in" and "on" are read from overlap: the subject box mostly inside the container's
-box; or centred over the support with its bottom edge inside the support's top part.
+It knows what the learned module must discover, and the camera besides (`narrated.sim.camera`): the
+middle of a box's bottom edge, where the object meets the table, is back-projected onto the table
+plane (`Camera.pixel_to_table`), undoing the perspective; the object's centre is taken half its width
+(the back-projected bottom edge's length) farther from the camera, and the simulator's own thresholds
+(`narrated.sim.relations.MARGIN`, `AXIS_RATIO`) are applied to the offset of the two centres in the
+viewer frame. "in" and "on" are read from 2D overlap -- the subject box mostly inside the container's
+box; or centred over the support with its bottom edge inside the support's top part -- and, for "on"
+and the directional relations, from whether the subject's centre lies over the object's footprint.
 """
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
-#: Image-vertical to image-horizontal scale of table distances (1 / sin(elevation of the camera)).
-DEPTH_SCALE = 1.45
-#: Minimum offset, as a fraction of the image width, for a directional relation.
-MARGIN = 0.06
-AXIS_RATIO = 0.5
+from narrated.sim.camera import Camera
+from narrated.sim.relations import AXIS_RATIO, MARGIN
+
+
+@functools.lru_cache(maxsize=8)
+def _camera(width: int, height: int) -> Camera:
+    return Camera(width=width, height=height)
+
+
+def _table_centre(box, camera: Camera) -> tuple[np.ndarray, float]:
+    """Estimated table-plane centre (x, y) and footprint width (m) of the object in a box."""
+    x1, _, x2, y2 = box
+    left, middle, right = (camera.pixel_to_table((x, y2))[:2] for x in (x1, (x1 + x2) / 2, x2))
+    width = float(np.linalg.norm(right - left))
+    return middle + camera.forward[:2] * width / 2, width
+
+
+def table_offset(subject_box, object_box, image_size: tuple[int, int]) -> tuple[float, float, float]:
+    """(r, f, object width): the subject's estimated centre minus the object's along the camera's right
+    and away from it (m), as `narrated.sim.relations.directional` measures them, and the object's width."""
+    camera = _camera(int(image_size[0]), int(image_size[1]))
+    subject, _ = _table_centre(subject_box, camera)
+    obj, width = _table_centre(object_box, camera)
+    offset = subject - obj
+    return float(offset @ camera.right[:2]), float(offset @ camera.forward[:2]), width
 
 
 def _looks_in(s, o) -> bool:
@@ -40,21 +65,21 @@ def rule_holds(relation: str, subject_box, object_box, image_size: tuple[int, in
     """
     s = tuple(float(v) for v in subject_box)
     o = tuple(float(v) for v in object_box)
+    r, f, width = table_offset(s, o, image_size)
+    over = abs(r) <= width / 2 and abs(f) <= width / 2
     if relation == "in":
         return _looks_in(s, o)
     if relation == "on":
-        return _looks_on(s, o)
-    if _looks_in(s, o) or _looks_on(s, o):
+        # A subject on a support meets it above the table, so its bottom back-projects farther away.
+        return _looks_on(s, o) and abs(r) <= width / 2 and -width / 2 <= f <= width
+    if _looks_in(s, o) or (_looks_on(s, o) and over):
         return False
-    width = float(image_size[0])
-    dx = ((s[0] + s[2]) - (o[0] + o[2])) / 2 / width
-    df = (o[3] - s[3]) / width * DEPTH_SCALE  # > 0: the subject meets the table farther away
     if relation in ("left of", "right of"):
         sign = -1 if relation == "left of" else 1
-        return sign * dx > MARGIN and abs(dx) >= AXIS_RATIO * abs(df)
+        return sign * r > MARGIN and abs(r) >= AXIS_RATIO * abs(f)
     if relation in ("behind", "in front of"):
         sign = 1 if relation == "behind" else -1
-        return sign * df > MARGIN and abs(df) >= AXIS_RATIO * abs(dx)
+        return sign * f > MARGIN and abs(f) >= AXIS_RATIO * abs(r)
     raise ValueError(f"unknown relation {relation!r}")
 
 
