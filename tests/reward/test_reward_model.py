@@ -92,3 +92,27 @@ def test_checkpoint_errors(tmp_path):
     (folder / "config.json").write_text(json.dumps(config | {"format_version": 99}))
     with pytest.raises(CheckpointError, match="version 99"):
         load_checkpoint(folder)
+
+
+def test_relative_features_describe_the_pair():
+    from narrated.reward.model import RELATIVE_FEATURES, relative_features
+
+    size = (128, 128)
+    obj = spatial_features([[40, 40, 80, 80]], size)
+    left = spatial_features([[10, 50, 20, 60]], size)
+    inside = spatial_features([[50, 50, 60, 60]], size)
+    features = relative_features(torch.from_numpy(np.r_[left, inside, obj]), torch.from_numpy(np.r_[obj, obj, obj]))
+    assert features.shape == (3, RELATIVE_FEATURES)
+    assert features[0, 0] < 0 and features[0, 8] == 0  # to the left, no overlap
+    assert features[1, 8] == pytest.approx(1.0) and features[1, 9] == pytest.approx(100 / 1600)  # inside
+    assert features[2, :6].abs().sum() == 0 and features[2, 8] == pytest.approx(1.0)  # the same box
+
+
+def test_relative_model_saves_and_loads(tmp_path):
+    torch.manual_seed(0)
+    model = RelationModule(ModelConfig(20, relative=True)).eval()
+    save_checkpoint(tmp_path / "c", model, Vocabulary([f"w{i}" for i in range(18)]), {})
+    loaded, _, _ = load_checkpoint(tmp_path / "c")
+    assert loaded.config.relative
+    args = (torch.tensor([[2, 3, 4]]), torch.tensor([3]), torch.rand(1, 7), torch.rand(1, 7))
+    torch.testing.assert_close(model(*args), loaded(*args))

@@ -154,3 +154,42 @@ def test_finetuning_from_a_checkpoint_is_deterministic(tmp_path, nvd_dataset, ti
     second, _, _ = load_checkpoint(tmp_path / "b")
     for a, b in zip(first.state_dict().values(), second.state_dict().values(), strict=True):
         torch.testing.assert_close(a, b)
+
+
+def test_narrated_negatives_come_from_excluding_relations_of_the_same_pair():
+    from narrated.reward.pairs import DemonstrationExamples, narrated_negative_pairs
+
+    relations = ["in", "left of", "behind", "right of"]
+    pairs = ["duck/box", "duck/box", "duck/box", "ball/box"]
+    # row i's subject box starts at x = 10 i, so a feature row tells which row it came from
+    boxes = np.array([[10 * i + 1, 10, 10 * i + 5, 20] for i in range(4)], dtype=np.float32)
+    rows = BoxExamples([f"s{i}" for i in range(4)], boxes, np.full((4, 4), [60, 60, 90, 90], np.float32),
+                       (128, 128), relations, np.ones(4, np.float32), pairs=pairs)
+    empty = rows.subset(np.zeros(4, dtype=bool))
+    demos = DemonstrationExamples(rows, empty, np.arange(4), np.zeros(0, dtype=np.int64), 4, {})
+    negative_pairs = narrated_negative_pairs(demos, with_size=True, per_positive=5)
+    source = np.rint((negative_pairs.positive[:, 0] + 1) / 2 * 128 - 1).astype(int) // 10
+    negative = np.rint((negative_pairs.negative[:, 0] + 1) / 2 * 128 - 1).astype(int) // 10
+    found = sorted(zip(source.tolist(), negative.tolist(), strict=True))
+    # "in" excludes left of and behind; left of excludes only in here (behind can hold with it, and
+    # right of is another pair); behind excludes in; the other pair has no demonstration to draw from
+    assert found == [(0, 1), (0, 2), (1, 0), (2, 0)]
+
+
+def test_table_offset_undoes_the_perspective():
+    from narrated.reward.rule import table_offset
+    from narrated.sim.camera import Camera
+
+    camera = Camera()
+
+    def box(centre, width=0.04):
+        front = np.array([*centre, 0.0]) - camera.forward * width / 2
+        left, right = camera.world_to_pixel([front - camera.right * width / 2, front + camera.right * width / 2])
+        bottom = float(left[1])
+        return (float(left[0]), bottom - 8, float(right[0]), bottom)
+
+    for offset in ([0.0, 0.08], [-0.1, 0.0], [0.06, -0.05]):
+        reference = np.array([0.02, -0.03])
+        subject = reference + offset[0] * camera.forward[:2] + offset[1] * camera.right[:2]
+        r, f, width = table_offset(box(subject), box(reference), (camera.width, camera.height))
+        assert abs(r - offset[1]) < 0.01 and abs(f - offset[0]) < 0.01 and abs(width - 0.04) < 0.005
