@@ -193,3 +193,26 @@ def test_table_offset_undoes_the_perspective():
         subject = reference + offset[0] * camera.forward[:2] + offset[1] * camera.right[:2]
         r, f, width = table_offset(box(subject), box(reference), (camera.width, camera.height))
         assert abs(r - offset[1]) < 0.01 and abs(f - offset[0]) < 0.01 and abs(width - 0.04) < 0.005
+
+
+def test_rule_robustness_finds_configurations_at_a_threshold():
+    from narrated.reward.evaluation import UNDECIDABLE, rule_robustness
+    from narrated.sim.camera import Camera
+    from narrated.sim.relations import BodyState
+
+    camera = Camera()
+
+    def cube(x, y):
+        return BodyState((x - 0.02, y - 0.02, 0.0), (x + 0.02, y + 0.02, 0.04), (x, y, 0.02))
+
+    bowl = BodyState((-0.035, -0.035, 0.0), (0.035, 0.035, 0.03), (0.0, 0.0, 0.0), 0.0, (0.03, 0.03, 0.03, True))
+
+    def robustness(subject, reference):
+        return rule_robustness(subject, reference, camera.right, camera.forward)
+
+    right = camera.right[:2]
+    assert robustness(cube(*(0.08 * right)), cube(0, 0)) > UNDECIDABLE  # clearly right of
+    assert robustness(cube(*(0.035 * right)), cube(0, 0)) < UNDECIDABLE  # 5 mm short of the 4 cm margin
+    centred = BodyState((-0.01, -0.01, 0.005), (0.01, 0.01, 0.025), (0.0, 0.0, 0.015))
+    on_the_wall = BodyState((0.02, -0.01, 0.005), (0.04, 0.01, 0.025), (0.03, 0.0, 0.015))
+    assert robustness(centred, bowl) > UNDECIDABLE and robustness(on_the_wall, bowl) < UNDECIDABLE

@@ -74,7 +74,7 @@ def demonstration_dataset(cache: Path, videos: int, seed: int, progress: bool) -
 def run_seed(config: Config, seed: int) -> dict:
     """Train every row of one seed; returns {row: {split: {relation: accuracy}}}."""
     from narrated.reward.detector import RewardDetector
-    from narrated.reward.evaluation import accuracy_by_relation, build_benchmark
+    from narrated.reward.evaluation import BENCHMARK_VERSION, accuracy_by_relation, build_benchmark
     from narrated.reward.finetune import Config as FinetuneConfig
     from narrated.reward.finetune import finetune
     from narrated.reward.pairs import demonstration_examples
@@ -107,7 +107,7 @@ def run_seed(config: Config, seed: int) -> dict:
     checkpoints = {"Pretrained": pre.out, **{name: v.out for name, v in variants.items()}}
     results: dict = {}
     for split in ("seen", "unseen"):
-        bench = _cached_examples(cache / f"benchmark_{split}_{config.per_relation}_seed{seed}.npz",
+        bench = _cached_examples(cache / f"benchmark_v{BENCHMARK_VERSION}_{split}_{config.per_relation}_seed{seed}.npz",
                                  lambda split=split: build_benchmark(config.per_relation, seed, split,
                                                                      progress=config.progress))
         for name, path in checkpoints.items():
@@ -120,7 +120,7 @@ def run_seed(config: Config, seed: int) -> dict:
 def bias_sweep(config: Config) -> list[dict]:
     """Pretrained accuracy (seen benchmark) at each bias strength; one row per (strength, seed)."""
     from narrated.reward.detector import RewardDetector
-    from narrated.reward.evaluation import accuracy_by_relation, build_benchmark
+    from narrated.reward.evaluation import BENCHMARK_VERSION, accuracy_by_relation, build_benchmark
     from narrated.reward.pretrain import Config as PretrainConfig
     from narrated.reward.pretrain import pretrain
     from narrated.reward.static import BiasModel, build_static_set
@@ -128,7 +128,7 @@ def bias_sweep(config: Config) -> list[dict]:
     rows = []
     cache = Path(config.cache)
     for seed in range(config.sweep_seeds):
-        bench = _cached_examples(cache / f"benchmark_seen_{config.per_relation}_seed{seed}.npz",
+        bench = _cached_examples(cache / f"benchmark_v{BENCHMARK_VERSION}_seen_{config.per_relation}_seed{seed}.npz",
                                  lambda seed=seed: build_benchmark(config.per_relation, seed, "seen"))
         for strength in config.sweep:
             static = _cached_examples(cache / f"static_{config.images}_bias{strength}_seed{seed}.npz",

@@ -6,6 +6,13 @@ relation; for its negatives, the same kinds of pair placed in another relation o
 (kept only if the rule says the relation does not hold) -- negatives as hard as the positives are easy
 to confuse with them. The sentence is a narration-style utterance (`narrated.sim.narration.narrate`),
 drawn with the image's own generator.
+
+Configurations within `UNDECIDABLE` (1 cm) of a threshold of the simulator's rule are drawn again
+(`rule_robustness`): a subject centred exactly on the bowl's inner wall, or 3.5 cm right of the other
+object against the rule's 4 cm margin, is "in" / "right of" or not by millimetres that no 2D view
+shows. The paper says only "50 positive / 50 negative per relation"; this is our reading of it.
+Near-misses a centimetre or more from a threshold stay -- just behind or beside a container, on the
+edge of a support, diagonal placements beside the axis ratio.
 """
 
 from __future__ import annotations
@@ -14,9 +21,12 @@ import numpy as np
 
 from narrated.goals import RELATIONS
 from narrated.reward.scenes import BoxExamples, PairRenderer, negative_placements, references_for, subjects_for
+from narrated.sim import relations as rules
 from narrated.sim.assets import COLORS
 from narrated.sim.narration import narrate
 
+#: Bumped whenever the images change (cache files carry it): 2 = undecidable configurations redrawn.
+BENCHMARK_VERSION = 2
 #: Seeds of benchmark images start here (training data and `narrated generate` use smaller seeds).
 BENCHMARK_SEED_BASE = 2_000_000
 TABLE1_RELATIONS = ("in", "behind", "left of", "right of")
@@ -26,6 +36,46 @@ PAPER_TABLE1 = {
     "RandomNeg": {"in": 0.50, "behind": 0.50, "left of": 0.50, "right of": 0.50, "avg": 0.50},
     "HardNeg": {"in": 0.95, "behind": 0.96, "left of": 0.88, "right of": 0.88, "avg": 0.92},
 }
+
+
+#: Configurations whose `rule_robustness` is below this (m) are not used in the benchmark.
+UNDECIDABLE = 0.01
+
+
+def _in_margin(subject, container) -> float:
+    inner_x, inner_y, rim, round_ = container.container
+    offset = subject.centre - np.asarray(container.base_position)
+    cos, sin = np.cos(-container.yaw), np.sin(-container.yaw)
+    local_x, local_y = cos * offset[0] - sin * offset[1], sin * offset[0] + cos * offset[1]
+    footprint = inner_x - np.hypot(local_x, local_y) if round_ else min(inner_x - abs(local_x), inner_y - abs(local_y))
+    base = container.base_position[2]
+    low = subject.aabb_min[2]
+    return float(min(footprint, low - (base - rules.IN_BELOW_BASE), base + rim - low))
+
+
+def _on_margin(subject, support) -> float:
+    centre, low, high = subject.centre, np.asarray(support.aabb_min), np.asarray(support.aabb_max)
+    return float(min(centre[0] - low[0], high[0] - centre[0], centre[1] - low[1], high[1] - centre[1],
+                     rules.ON_TOLERANCE - abs(subject.aabb_min[2] - high[2]), subject.aabb_min[2] - 0.005))
+
+
+def rule_robustness(subject, reference, right, forward) -> float:
+    """How far (m) a configuration is from changing any relation of the simulator's rule.
+
+    Each relation is a conjunction of inequalities (`narrated.sim.relations`); its signed margin is
+    the smallest of theirs (positive: holds), and the robustness is the smallest absolute margin of
+    "in" (containers) or "on" (others) and, unless that clearly holds, of the four directional ones.
+    """
+    support = _in_margin(subject, reference) if reference.container is not None else _on_margin(subject, reference)
+    if support > UNDECIDABLE:
+        return abs(support)
+    offset = subject.centre - reference.centre
+    r, f = float(offset @ right), float(offset @ forward)
+    directional = [
+        min(sign * along - rules.MARGIN, abs(along) - rules.AXIS_RATIO * abs(across))
+        for along, across in ((r, f), (f, r)) for sign in (-1, 1)
+    ]
+    return float(min(abs(support), *(abs(m) for m in directional)))
 
 
 def _valid_placements(relation: str, reference) -> list[str]:
@@ -63,6 +113,7 @@ def build_benchmark(
     subjects = subjects_for(split)
     colors = list(COLORS)
     renderer = PairRenderer(image_size, BENCHMARK_SEED_BASE + seed)
+    camera = renderer.scene.camera
     rows = []
     try:
         with tqdm(total=per_relation * len(relations), desc=f"benchmark ({split})", disable=not progress,
@@ -83,6 +134,8 @@ def build_benchmark(
                         pair_colors = (colors[int(rng.integers(len(colors)))], colors[int(rng.integers(len(colors)))])
                         rendered = renderer.render_pair(subject, reference, placement, rng, pair_colors)
                         if rendered is None or (relation in rendered[2]) != positive:
+                            continue
+                        if rule_robustness(*renderer.last_states, camera.right, camera.forward) < UNDECIDABLE:
                             continue
                         break
                     sentence = narrate(relation, (subject, pair_colors[0]), (reference, pair_colors[1]), rng)

@@ -125,6 +125,8 @@ class PairRenderer:
         self.image_size = image_size
         #: The RGB image of the last successful `render_pair` (for figures).
         self.last_rgb = None
+        #: The (subject, reference) `narrated.sim.relations.BodyState` of the last successful `render_pair`.
+        self.last_states = None
 
     def close(self) -> None:
         self.scene.close()
@@ -162,6 +164,7 @@ class PairRenderer:
             if sub not in view.boxes or ref not in view.boxes:
                 continue
             self.last_rgb = view.rgb
+            self.last_states = (scene.body_state(sub), scene.body_state(ref))
             return view.boxes[sub], view.boxes[ref], truth
         return None
 
