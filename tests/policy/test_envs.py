@@ -119,12 +119,13 @@ def test_projected_boxes_match_the_segmentation_boxes():
 def test_offset_feature_points_from_subject_to_container():
     env = PlaceObjectEnv()
     observation, _ = env.reset(seed=TEST_SEED_START)
-    before = np.abs(observation[10:12]).sum()
+    offset = np.asarray(env.episode.container_xy) - env.scene.centre(env.subject)[:2]
+    np.testing.assert_allclose(observation[10:12] * 0.4, offset, atol=0.01)  # coarse offset, metres
     actions, _, _ = plan(env)
     for action in actions[:-1]:
         observation, *_ = env.step(action)
-    # the oracle brings the subject over the container: the (fine) offset shrinks
-    assert np.abs(observation[10:12]).sum() < before
+    # the oracle brings the subject over the container: the fine offset is within a couple of cm
+    assert np.abs(observation[12:14] * 0.05).max() < 0.02
     env.close()
 
 

@@ -46,13 +46,59 @@ class Config:
     """Also train ObjectPolicyNet with binary-only R_gt (the shaping ablation)."""
     output: Path = Path("benchmarks/results/policy")
     """Folder for table.csv, learning_curves.png and the trained policies."""
+    gradient_steps: int = 1
+    """Gradient steps per 5 action selections, ObjectPolicyNet runs (paper: 1; an override when > 1)."""
+    rgb_gradient_steps: int = 1
+    """Gradient steps per 5 action selections, RGBPolicyNet runs (paper: 1)."""
+    rgb_batch_size: int = 512
+    """Minibatch of RGBPolicyNet runs (paper: 512; a CPU override when smaller: a 512-image step takes ~2 s)."""
+    ablation_seeds: int = 0
+    """Seeds of the ablation (0: all of `seeds`)."""
+    workers: int = 1
+    """Runs trained at once, each in its own process (one torch thread each)."""
 
 
 def run(config: Config) -> None:
     """The `narrated benchmark policies` command."""
     import csv
-    import resource
+    import multiprocessing
     import time
+
+    out = Path(config.output)
+    out.mkdir(parents=True, exist_ok=True)
+    jobs = [(obs, reward, True, seed) for obs in config.obs for reward in config.rewards for seed in config.seeds]
+    if config.ablation:
+        jobs += [("object", "oracle", False, seed) for seed in config.seeds[: config.ablation_seeds or None]]
+    jobs.sort(key=lambda job: job[0] != "rgb")  # the long RGB runs first, so the workers finish together
+    started = time.time()
+    rows, curves = [], {}
+    with (out / "table.csv").open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(["net", "reward", "shaped", "seed", "timesteps", "seen", "unseen", "train_s", "peak_rss_gb"])
+        context = multiprocessing.get_context("spawn")
+        with context.Pool(config.workers, maxtasksperchild=1) as pool:  # a fresh process per run: its own peak RSS
+            for row, curve in pool.imap_unordered(_run_job, [(config, job) for job in jobs]):
+                writer.writerow(row)
+                handle.flush()
+                rows.append(row)
+                curves.setdefault(_key(row), []).append(curve)
+                print(f"{row[0]}({row[1]}{'' if row[2] else ', binary'}) seed {row[3]}: seen {row[5]:.3f} unseen "
+                      f"{row[6]:.3f} ({row[7]} s, peak RSS {row[8]:.2f} GB)", flush=True)
+    rows.sort(key=lambda r: (list(NET_NAMES.values()).index(r[0]), r[1] != "R_gt", not r[2], r[3]))
+    _print_table(rows, time.time() - started)
+    if config.curve_every:
+        _plot(curves, out / "learning_curves.png")
+
+
+def _key(row: list) -> tuple[str, str, bool]:
+    inverse_net = {v: k for k, v in NET_NAMES.items()}
+    inverse_reward = {v: k for k, v in REWARD_NAMES.items()}
+    return inverse_net[row[0]], inverse_reward[row[1]], row[2]
+
+
+def _run_job(args) -> tuple[list, list]:
+    """Train and evaluate one (network, reward, shaped, seed) run; its table row and learning curve."""
+    import resource
 
     import torch
 
@@ -62,45 +108,27 @@ def run(config: Config) -> None:
     from narrated.policy.train import Config as TrainConfig
     from narrated.policy.train import train
 
+    config, (obs, reward, shaped, seed) = args
     torch.set_num_threads(1)
-    out = Path(config.output)
-    out.mkdir(parents=True, exist_ok=True)
-    jobs = [(obs, reward, True) for obs in config.obs for reward in config.rewards]
-    if config.ablation:
-        jobs.append(("object", "oracle", False))
-    started = time.time()
-    rows, curves = [], {}
-    table = out / "table.csv"
-    with table.open("w", newline="") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(["net", "reward", "shaped", "seed", "timesteps", "seen", "unseen", "train_s", "peak_rss_gb"])
-        for obs, reward, shaped in jobs:
-            for seed in config.seeds:
-                steps = config.rgb_timesteps if obs == "rgb" else config.timesteps
-                train_config = TrainConfig(obs=obs, reward=reward, shaped=shaped, timesteps=steps, seed=seed,
-                                           eval_every=config.curve_every, eval_episodes=config.curve_episodes,
-                                           output=out / "policies", runs_dir=Path("runs"), progress=False,
-                                           checkpoint_every=0)
-                result = train(train_config)
-                policy = load_policy(result.policy_dir)
-                success = {}
-                for split in ("seen", "unseen"):
-                    env = PlaceObjectEnv(obs_mode=obs, split=split)
-                    success[split] = evaluate(policy.act, env, config.test_episodes)
-                    env.close()
-                peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
-                row = [NET_NAMES[obs], REWARD_NAMES[reward], shaped, seed, steps, success["seen"], success["unseen"],
-                       round(result.wall_s), round(peak, 2)]
-                writer.writerow(row)
-                handle.flush()
-                rows.append(row)
-                curves.setdefault((obs, reward, shaped), []).append(result.curve)
-                print(f"{NET_NAMES[obs]}({REWARD_NAMES[reward]}{'' if shaped else ', binary'}) seed {seed}: "
-                      f"seen {success['seen']:.3f} unseen {success['unseen']:.3f} ({result.wall_s:.0f} s, "
-                      f"peak RSS {peak:.2f} GB)", flush=True)
-    _print_table(rows, time.time() - started)
-    if config.curve_every:
-        _plot(curves, out / "learning_curves.png")
+    rgb = obs == "rgb"
+    steps = config.rgb_timesteps if rgb else config.timesteps
+    train_config = TrainConfig(
+        obs=obs, reward=reward, shaped=shaped, timesteps=steps, seed=seed, eval_every=config.curve_every,
+        eval_episodes=config.curve_episodes, output=Path(config.output) / "policies", runs_dir=Path("runs"),
+        progress=False, checkpoint_every=0, gradient_steps=config.rgb_gradient_steps if rgb else config.gradient_steps,
+        batch_size=config.rgb_batch_size if rgb else TrainConfig.batch_size,
+    )
+    result = train(train_config)
+    policy = load_policy(result.policy_dir)
+    success = {}
+    for split in ("seen", "unseen"):
+        env = PlaceObjectEnv(obs_mode=obs, split=split)
+        success[split] = evaluate(policy.act, env, config.test_episodes)
+        env.close()
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
+    row = [NET_NAMES[obs], REWARD_NAMES[reward], shaped, seed, steps, success["seen"], success["unseen"],
+           round(result.wall_s), round(peak, 2)]
+    return row, result.curve
 
 
 def _print_table(rows: list, wall_s: float) -> None:
@@ -109,20 +137,20 @@ def _print_table(rows: list, wall_s: float) -> None:
     from rich.table import Table
 
     table = Table(title=f"Table 2 (measured in {wall_s / 60:.1f} min)")
-    for column in ("policy", "seen", "unseen", "paper seen", "paper unseen", "seeds"):
+    for column in ("policy", "seen", "unseen", "paper seen", "paper unseen", "seeds", "train s", "peak RSS GB"):
         table.add_column(column)
     groups: dict[tuple, list] = {}
     for row in rows:
         groups.setdefault((row[0], row[1], row[2]), []).append(row)
-    inverse_net = {v: k for k, v in NET_NAMES.items()}
-    inverse_reward = {v: k for k, v in REWARD_NAMES.items()}
     for (net, reward, shaped), group in groups.items():
         cells = []
         for column in (5, 6):
             values = np.array([r[column] for r in group], dtype=float)
             cells.append(f"{values.mean():.3f} ± {(values.max() - values.min()) / 2:.3f}")
-        paper = PAPER[(inverse_net[net], inverse_reward[reward])] if shaped else ("-", "-")
-        table.add_row(f"{net}({reward}{'' if shaped else ', binary'})", *cells, *map(str, paper), str(len(group)))
+        paper = PAPER[_key(group[0])[:2]] if shaped else ("-", "-")
+        train_s = ", ".join(str(r[7]) for r in group)
+        table.add_row(f"{net}({reward}{'' if shaped else ', binary'})", *cells, *map(str, paper), str(len(group)),
+                      train_s, f"{max(r[8] for r in group):.2f}")
     Console().print(table)
 
 

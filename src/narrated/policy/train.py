@@ -39,8 +39,9 @@ class Config:
     """Action selections before the first gradient step."""
     gamma: float = 0.99
     """Discount factor."""
-    target_update_interval: int = 500
-    """Action selections between target-network updates."""
+    target_update_interval: int = 50
+    """Action selections between target-network updates (not fixed by the paper; 50 = every 10 gradient steps:
+    with 500, a 4000-selection run updated its target 6 times and reached 0.45 seen vs 0.58)."""
     exploration_initial: float = 0.8
     """Initial exploration rate (paper: 0.8)."""
     exploration_decay: float = 0.1

@@ -27,9 +27,10 @@ function of its episode seed (`sample_episode`); training draws episode seeds be
 
 Observations (``obs_mode``):
 
-* ``"object"``: the ordered object-factorized state, float32 (18,): the subject's then the container's
+* ``"object"``: the ordered object-factorized state, float32 (20,): the subject's then the container's
   box in the workspace camera's 128 x 128 image (centre x, centre y, width, height, all / image size,
-  and a visible flag), the container-minus-subject centre offset (`offset_features`), then a one-hot
+  and a visible flag), the container-minus-subject offset on the table read from the two boxes and the
+  camera calibration (`offset_features`: coarse x, y and fine x, y), then a one-hot
   of the step index (T + 1 entries). The boxes come from a perfect detector: by default
   (``box_source="projected"``) the projection of each object's 3D bounding box (oriented with the
   body), computed without rendering -- amodal, sub-pixel, ~8x cheaper than an episode's renders;
@@ -74,9 +75,12 @@ CONTAINERS = {"seen": ("box", "bowl"), "unseen": ("basket",)}
 TEST_SEED_START = 1_000_000_000
 OBS_IMAGE_SIZE = 72
 BOX_RENDER_SIZE = 128
-#: The container-minus-subject box-centre offset is given again, times this, clipped to +-1 (fine offsets).
-OFFSET_SCALE = 10.0
-OBJECT_FEATURES = 2 * 5 + 2 + EPISODE_STEPS + 1
+#: Scales (m) of the coarse and fine container-minus-subject offset features (`offset_features`).
+OFFSET_COARSE, OFFSET_FINE = 0.4, 0.05
+#: Height (m) at which a container's box centre is cast: its centre's height (1.6-2.1 cm for bowl, box, basket).
+CONTAINER_MID_HEIGHT = 0.018
+OFFSET_FEATURES = 4
+OBJECT_FEATURES = 2 * 5 + OFFSET_FEATURES + EPISODE_STEPS + 1
 BOX_SOURCES = ("projected", "render")
 
 
@@ -160,7 +164,7 @@ def observation_space(obs_mode: str) -> spaces.Space:
     step = spaces.Box(0.0, 1.0, shape=(EPISODE_STEPS + 1,), dtype=np.float32)
     if obs_mode == "object":
         low = np.zeros(OBJECT_FEATURES, dtype=np.float32)
-        low[10:12] = -1.0
+        low[10 : 10 + OFFSET_FEATURES] = -1.0
         return spaces.Box(low, np.ones(OBJECT_FEATURES, dtype=np.float32), dtype=np.float32)
     if obs_mode == "rgb":
         image = spaces.Box(0, 255, shape=(OBS_IMAGE_SIZE, OBS_IMAGE_SIZE, 3), dtype=np.uint8)
@@ -168,15 +172,27 @@ def observation_space(obs_mode: str) -> spaces.Space:
     raise ValueError(f"obs_mode must be 'object' or 'rgb', got {obs_mode!r}")
 
 
-def offset_features(subject: np.ndarray, container: np.ndarray) -> np.ndarray:
-    """The container's box centre minus the subject's (normalised), times `OFFSET_SCALE`, clipped to +-1.
+def offset_features(subject: np.ndarray, container: np.ndarray, camera) -> np.ndarray:
+    """The container-minus-subject offset on the table (x, y), coarse (/ `OFFSET_COARSE`) and fine (/ `OFFSET_FINE`).
 
-    Zeros unless both are visible. A function of the two boxes, given explicitly because a policy needs
-    offsets of ~1 cm (~0.01 of the image) and the raw centres are absolute positions.
+    Read from the two box features and the camera's calibration: the subject's box centre is cast onto
+    the plane of the hold height (the robot knows where it holds), the container's onto the plane of
+    `CONTAINER_MID_HEIGHT`. In the image the held subject is seen ~20 cm above the container, a parallax
+    of ~0.2 of the image that changes across the workspace, so the raw box centres hide the centimetre
+    offsets the last moves need. Zeros unless both boxes are visible; fine offsets clipped to +-1.
     """
     if not (subject[4] and container[4]):
-        return np.zeros(2, dtype=np.float32)
-    return np.clip(OFFSET_SCALE * (container[:2] - subject[:2]), -1.0, 1.0).astype(np.float32)
+        return np.zeros(4, dtype=np.float32)
+    size = np.array([camera.width, camera.height])
+    held = _plane_point(camera, subject[:2] * size, HOLD_HEIGHT)
+    target = _plane_point(camera, container[:2] * size, CONTAINER_MID_HEIGHT)
+    offset = (target - held)[:2]
+    return np.concatenate([offset / OFFSET_COARSE, np.clip(offset / OFFSET_FINE, -1.0, 1.0)]).astype(np.float32)
+
+
+def _plane_point(camera, pixel, height: float) -> np.ndarray:
+    origin, direction = camera.pixel_to_ray(pixel)
+    return origin + direction * ((height - origin[2]) / direction[2])
 
 
 def project_box(camera, corners: np.ndarray) -> tuple[float, float, float, float] | None:
@@ -398,7 +414,8 @@ class PlaceObjectEnv(gym.Env):
             features = [box_features(boxes.get(h), size) for h in (self.subject, self.container)]
         else:
             features = [box_features(self.projected_box(h), size) for h in (self.subject, self.container)]
-        return np.concatenate([*features, offset_features(*features), self._step_one_hot()]).astype(np.float32)
+        offset = offset_features(*features, self._box_camera)
+        return np.concatenate([*features, offset, self._step_one_hot()]).astype(np.float32)
 
     def projected_box(self, handle: int) -> tuple[float, float, float, float] | None:
         """A body's 3D bounding box, posed as the body is now, projected into the workspace camera's image."""
