@@ -78,6 +78,9 @@ def run(config: Config) -> None:
         context = multiprocessing.get_context("spawn")
         with context.Pool(config.workers, maxtasksperchild=1) as pool:  # a fresh process per run: its own peak RSS
             for row, curve in pool.imap_unordered(_run_job, [(config, job) for job in jobs]):
+                if curve is None:  # the run failed; its error is in row
+                    print(f"run failed: {row}", flush=True)
+                    continue
                 writer.writerow(row)
                 handle.flush()
                 rows.append(row)
@@ -85,7 +88,7 @@ def run(config: Config) -> None:
                 print(f"{row[0]}({row[1]}{'' if row[2] else ', binary'}) seed {row[3]}: seen {row[5]:.3f} unseen "
                       f"{row[6]:.3f} ({row[7]} s, peak RSS {row[8]:.2f} GB)", flush=True)
     rows.sort(key=lambda r: (list(NET_NAMES.values()).index(r[0]), r[1] != "R_gt", not r[2], r[3]))
-    _print_table(rows, time.time() - started)
+    _print_table(rows, time.time() - started, out / "table.md")
     if config.curve_every:
         _plot(curves, out / "learning_curves.png")
 
@@ -96,7 +99,17 @@ def _key(row: list) -> tuple[str, str, bool]:
     return inverse_net[row[0]], inverse_reward[row[1]], row[2]
 
 
-def _run_job(args) -> tuple[list, list]:
+def _run_job(args) -> tuple[list, list | None]:
+    """One run in a worker; (row, curve), or (the error, None) if it failed (the other runs go on)."""
+    import traceback
+
+    try:
+        return _train_and_evaluate(*args)
+    except Exception:  # noqa: BLE001  (reported by the parent, which keeps the other runs' rows)
+        return [args[1], traceback.format_exc()], None
+
+
+def _train_and_evaluate(config: Config, job: tuple) -> tuple[list, list]:
     """Train and evaluate one (network, reward, shaped, seed) run; its table row and learning curve."""
     import resource
 
@@ -108,7 +121,7 @@ def _run_job(args) -> tuple[list, list]:
     from narrated.policy.train import Config as TrainConfig
     from narrated.policy.train import train
 
-    config, (obs, reward, shaped, seed) = args
+    obs, reward, shaped, seed = job
     torch.set_num_threads(1)
     rgb = obs == "rgb"
     steps = config.rgb_timesteps if rgb else config.timesteps
@@ -131,7 +144,7 @@ def _run_job(args) -> tuple[list, list]:
     return row, result.curve
 
 
-def _print_table(rows: list, wall_s: float) -> None:
+def _print_table(rows: list, wall_s: float, markdown: Path | None = None) -> None:
     import numpy as np
     from rich.console import Console
     from rich.table import Table
@@ -139,6 +152,8 @@ def _print_table(rows: list, wall_s: float) -> None:
     table = Table(title=f"Table 2 (measured in {wall_s / 60:.1f} min)")
     for column in ("policy", "seen", "unseen", "paper seen", "paper unseen", "seeds", "train s", "peak RSS GB"):
         table.add_column(column)
+    lines = ["| " + " | ".join(column.header for column in table.columns) + " |",
+             "|" + "---|" * len(table.columns)]
     groups: dict[tuple, list] = {}
     for row in rows:
         groups.setdefault((row[0], row[1], row[2]), []).append(row)
@@ -149,9 +164,13 @@ def _print_table(rows: list, wall_s: float) -> None:
             cells.append(f"{values.mean():.3f} ± {(values.max() - values.min()) / 2:.3f}")
         paper = PAPER[_key(group[0])[:2]] if shaped else ("-", "-")
         train_s = ", ".join(str(r[7]) for r in group)
-        table.add_row(f"{net}({reward}{'' if shaped else ', binary'})", *cells, *map(str, paper), str(len(group)),
-                      train_s, f"{max(r[8] for r in group):.2f}")
-    Console().print(table)
+        cells = [f"{net}({reward}{'' if shaped else ', binary'})", *cells, *map(str, paper), str(len(group)),
+                 train_s, f"{max(r[8] for r in group):.2f}"]
+        table.add_row(*cells)
+        lines.append("| " + " | ".join(cells) + " |")
+    Console(width=160).print(table)
+    if markdown is not None:
+        markdown.write_text(f"Measured in {wall_s / 60:.1f} min.\n\n" + "\n".join(lines) + "\n")
 
 
 def _plot(curves: dict, path: Path) -> None:
