@@ -90,3 +90,13 @@ def test_instruct_smoke(trained, tmp_path, stand_in_scorer):
 def test_instruct_clear_errors(sentence, message):
     with pytest.raises(InstructionError, match=message):
         task_from_sentence(sentence)
+
+
+def test_benchmark_writes_a_row_per_run(tmp_path):
+    from narrated.policy.benchmark import Config, run
+
+    run(Config(obs=("object",), rewards=("oracle",), seeds=(0,), timesteps=60, test_episodes=2, curve_every=0,
+               output=tmp_path))
+    rows = (tmp_path / "table.csv").read_text().splitlines()
+    assert len(rows) == 2 and rows[1].startswith("ObjectPolicyNet,R_gt,True,0,60,")
+    assert "ObjectPolicyNet(R_gt)" in (tmp_path / "table.md").read_text()

@@ -325,10 +325,9 @@ class PlaceObjectEnv(gym.Env):
         self.scene.move_gripper(target, iterations=2)
 
     def drop(self) -> None:
-        """Open the gripper, let the subject fall and settle; the arm is put back where it released."""
+        """Open the gripper, let the subject fall and settle (the scene keeps the arm where it released)."""
         self.scene.release()
         self.scene.settle(max_steps=360)
-        self.scene.move_gripper(self._gripper_target)
 
     def is_success(self) -> bool:
         """The ground-truth rule: is the subject in the container?"""
