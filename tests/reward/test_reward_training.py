@@ -216,3 +216,14 @@ def test_rule_robustness_finds_configurations_at_a_threshold():
     centred = BodyState((-0.01, -0.01, 0.005), (0.01, 0.01, 0.025), (0.0, 0.0, 0.015))
     on_the_wall = BodyState((0.02, -0.01, 0.005), (0.04, 0.01, 0.025), (0.03, 0.0, 0.015))
     assert robustness(centred, bowl) > UNDECIDABLE and robustness(on_the_wall, bowl) < UNDECIDABLE
+
+
+def test_later_negative_frames_stay_in_the_first_half():
+    from narrated.demos.segment import Segment
+    from narrated.reward.pairs import later_negative_frames
+
+    frames = tuple(range(10, 40))
+    seg = Segment("put the duck in the box", 10, 40, frames, frames[:3], frames[-3:], 1.0, 4.0)
+    later = later_negative_frames(seg, 4)
+    assert len(later) == 4 and min(later) >= 13 and max(later) < 25
+    assert later_negative_frames(seg, 0) == ()

@@ -45,6 +45,10 @@ class Config:
     """Also this many negatives per last frame from other demonstrations of the same pair whose narrated
     relation excludes this one (`narrated.reward.pairs.narrated_negative_pairs`; 0: only the first frames,
     as in the paper)."""
+    later_negatives: int = 0
+    """Also this many negatives per demonstration from its later frames that are not its last (arm reaching,
+    lifting, carrying; `narrated.reward.pairs.later_negative_frames`). A variant, off by default: in our
+    runs it lowered the benchmark (a lifted subject's box looks "behind", and is then taught as not)."""
     relative: bool = True
     """Pairwise box features in the scorer (from scratch only; with --init the checkpoint's choice)."""
     embed_dim: int = 32
@@ -125,7 +129,8 @@ def finetune(config: Config, demos=None, static=None):
 
     if config.negatives not in ("hard", "random"):
         raise ValueError(f"--negatives must be 'hard' or 'random', not {config.negatives!r}")
-    demos = demos if demos is not None else demonstration_examples(config.data, config.k, videos=config.videos)
+    demos = demos if demos is not None else demonstration_examples(config.data, config.k, videos=config.videos,
+                                                                    later_negatives=config.later_negatives)
     if demos.segments == 0:
         raise ValueError(f"{config.data}: no usable demonstration segments (skipped: {demos.skipped})")
     model, vocab = initial_model(config, demos.sentences)

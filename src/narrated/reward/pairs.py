@@ -58,7 +58,19 @@ def _rows_to_examples(rows: list[tuple], image_size: tuple[int, int], label: flo
     )
 
 
-def demonstration_examples(dataset_path: str | Path, k: int = 3, matcher=None, videos: int | None = None):
+def later_negative_frames(seg, count: int) -> tuple[int, ...]:
+    """`count` frames spread over the first half of a segment after its first frames (the arm reaching
+    for, lifting and carrying the subject: the utterance is not yet true), none of its last frames."""
+    frames = seg.frames[len(seg.negative_frames): len(seg.frames) // 2]
+    frames = [f for f in frames if f not in seg.positive_frames]
+    if count <= 0 or not frames:
+        return ()
+    picks = np.unique(np.linspace(0, len(frames) - 1, min(count, len(frames))).round().astype(int))
+    return tuple(frames[i] for i in picks)
+
+
+def demonstration_examples(dataset_path: str | Path, k: int = 3, matcher=None, videos: int | None = None,
+                           later_negatives: int = 0):
     """Read a narrated-demonstration dataset into positive/negative box rows per segment.
 
     Args:
@@ -66,6 +78,8 @@ def demonstration_examples(dataset_path: str | Path, k: int = 3, matcher=None, v
         k: frames at each end of a segment (negatives first, positives last).
         matcher: a `PhraseMatcher` (default: catalogue names, then embeddings when installed).
         videos: use only the first this many videos (None: all).
+        later_negatives: also this many negatives per segment from later frames that are not its last
+            (`later_negative_frames`; a variant -- the paper uses only the first frames).
 
     Returns:
         `DemonstrationExamples`.
@@ -91,7 +105,8 @@ def demonstration_examples(dataset_path: str | Path, k: int = 3, matcher=None, v
                 skipped["unparsed"] = skipped.get("unparsed", 0) + 1
                 continue
             found = {}
-            for name, frames in (("negative", seg.negative_frames), ("positive", seg.positive_frames)):
+            negative_frames = seg.negative_frames + later_negative_frames(seg, later_negatives)
+            for name, frames in (("negative", negative_frames), ("positive", seg.positive_frames)):
                 found[name] = []
                 for frame in frames:
                     match = match_goal(goal.subject, goal.object, boxes.get(frame, []), matcher)
