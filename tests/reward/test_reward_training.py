@@ -174,6 +174,9 @@ def test_narrated_negatives_come_from_excluding_relations_of_the_same_pair():
     # "in" excludes left of and behind; left of excludes only in here (behind can hold with it, and
     # right of is another pair); behind excludes in; the other pair has no demonstration to draw from
     assert found == [(0, 1), (0, 2), (1, 0), (2, 0)]
+    alone = narrated_negative_pairs(DemonstrationExamples(rows.subset([3]), empty, np.zeros(1, dtype=np.int64),
+                                                          np.zeros(0, dtype=np.int64), 1, {}), with_size=True)
+    assert len(alone) == 0 and alone.positive.shape == (0, 14)
 
 
 def test_table_offset_undoes_the_perspective():

@@ -1,6 +1,7 @@
 """Training pairs for the relation module: random negatives (static images) and hard negatives mined
-from demonstrations (the first frames of a demonstration against its last, same sentence, same pair
-of objects).
+from demonstrations: the first frames of a demonstration against its last, same sentence, same pair
+of objects (the paper's); and the last frames of other demonstrations of the same pair whose narrated
+relation excludes this one (`narrated_negative_pairs`).
 
 Reading a demonstration dataset: narration cues -> segments (`narrated.demos.segment`) -> each
 utterance parsed (`narrated.language.parse_goal`) -> its subject and object phrases matched to the
@@ -191,8 +192,7 @@ def narrated_negative_pairs(demos: DemonstrationExamples, with_size: bool, per_p
         neg_index += [pool[c] for c in chosen]
     pos_index, neg_index = np.array(pos_index, dtype=np.int64), np.array(neg_index, dtype=np.int64)
     sentence_index = np.array([lookup[rows.sentences[i]] for i in pos_index], dtype=np.int64)
-    return PairSet(sentences, sentence_index, positive[pos_index].reshape(len(pos_index), -1),
-                   positive[neg_index].reshape(len(neg_index), -1))
+    return PairSet(sentences, sentence_index, positive[pos_index], positive[neg_index])
 
 
 def concatenate_pairs(first: PairSet, second: PairSet) -> PairSet:
