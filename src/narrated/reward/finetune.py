@@ -1,7 +1,9 @@
 """`narrated finetune`: fine-tune the relation module on narrated demonstrations.
 
 ``--negatives hard`` (HardNeg, the paper's method): each segment's last k frames against its first k
-frames, same utterance, same two objects. ``--negatives random`` (RandomNeg, the baseline): the same
+frames, same utterance, same two objects -- and, by default, against the last frames of other
+demonstrations of the same two objects whose narrated relation excludes this one
+(``--narrated-negatives``; 0 for the paper's recipe). ``--negatives random`` (RandomNeg, the baseline): the same
 positives and loss, negatives drawn at random from the static set. Without ``--init`` the module is
 trained from scratch (HardNeg-from-scratch).
 """
