@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-FORMAT_VERSION = 1
+#: 2: the object observation grew from 16 to 20 features (table-plane offsets); version-1 object policies do not load.
+FORMAT_VERSION = 2
 
 
 @dataclass

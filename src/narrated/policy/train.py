@@ -56,6 +56,8 @@ class Config:
     """Evaluate on test episodes every this many action selections for the learning curve (0: never)."""
     eval_episodes: int = 50
     """Test episodes per learning-curve point."""
+    shaping_scale: float | None = None
+    """Shaping return per metre gained towards the goal; None: the reward provider's (5)."""
     synthesis_samples: int = 32
     """Placements analysis-by-synthesis samples per episode (learned reward)."""
     checkpoint_every: int = 5000
@@ -100,7 +102,8 @@ def make_env_fn(config: Config, split: str = "seen", rank: int = 0):
         import narrated.policy.envs  # noqa: F401  (registers the ids)
 
         env = gym.make("narrated/PlaceObject-v0", obs_mode=config.obs, split=split, reward=config.reward,
-                       shaped=config.shaped, synthesis_samples=config.synthesis_samples)
+                       shaped=config.shaped, synthesis_samples=config.synthesis_samples,
+                       shaping_scale=config.shaping_scale)
         env.reset(seed=config.seed * 1000 + rank)
         return Monitor(env, info_keywords=("is_success",))
 
@@ -162,7 +165,7 @@ def _with_scorer(config: Config, scorer):
         from narrated.policy.envs.place import PlaceObjectEnv
 
         env = PlaceObjectEnv(obs_mode=config.obs, reward=config.reward, shaped=config.shaped, scorer=scorer,
-                             synthesis_samples=config.synthesis_samples)
+                             synthesis_samples=config.synthesis_samples, shaping_scale=config.shaping_scale)
         env.reset(seed=config.seed * 1000)
         return Monitor(env, info_keywords=("is_success",))
 

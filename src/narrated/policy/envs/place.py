@@ -229,6 +229,7 @@ class PlaceObjectEnv(gym.Env):
         render_mode: None or "rgb_array" (the workspace camera at 256 x 256, for videos).
         box_source: "projected" (3D bounding boxes projected, no render) or "render" (segmentation boxes)
             for the object observation.
+        shaping_scale: return per metre gained towards the goal; the provider's (5) if None.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
@@ -244,6 +245,7 @@ class PlaceObjectEnv(gym.Env):
         synthesis_samples: int = 32,
         render_mode: str | None = None,
         box_source: str = "projected",
+        shaping_scale: float | None = None,
     ) -> None:
         from narrated.policy.rewards import make_reward
         from narrated.sim import TabletopScene
@@ -259,6 +261,7 @@ class PlaceObjectEnv(gym.Env):
         self._local_corners: dict[int, np.ndarray] = {}
         self.render_mode = render_mode
         self.reward_provider = make_reward(reward, scorer=scorer, samples=synthesis_samples)
+        self.shaping_scale = self.reward_provider.shaping_scale if shaping_scale is None else shaping_scale
         self.scene = TabletopScene(image_size=(BOX_RENDER_SIZE, BOX_RENDER_SIZE))
         self._box_camera = workspace_camera(BOX_RENDER_SIZE, BOX_RENDER_SIZE)
         self._rgb_camera = workspace_camera(OBS_IMAGE_SIZE, OBS_IMAGE_SIZE)
@@ -301,7 +304,7 @@ class PlaceObjectEnv(gym.Env):
         distance = self._goal_distance()
         reward = binary
         if self.shaped:
-            reward += self.reward_provider.shaping_scale * (self._distance - distance)
+            reward += self.shaping_scale * (self._distance - distance)
         self._distance = distance
         return self._get_obs(), float(reward), terminated, False, self._get_info()
 
