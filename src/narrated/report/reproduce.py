@@ -49,7 +49,7 @@ def budgets(full: bool) -> dict[str, dict[str, Any]]:
         return {
             "data": {"videos": 14, "seeds": 3, "image_size": 128},
             "rewards": {"seeds": 3, "videos": 14, "images": 2000, "per_relation": 100, "pretrain_epochs": 30,
-                        "finetune_epochs": 40, "sweep": [0.0, 0.25, 0.5, 0.75, 1.0]},
+                        "finetune_epochs": 15, "sweep": [0.0, 0.25, 0.5, 0.75, 1.0]},
             "figures": {},
             "policies": {"obs": ["object", "rgb"], "rewards": ["oracle", "learned"], "seeds": [0, 1, 2],
                          "timesteps": {"object": 8000, "rgb": 8000}, "test_episodes": 200, "curve_every": 2000,
@@ -58,8 +58,8 @@ def budgets(full: bool) -> dict[str, dict[str, Any]]:
         }
     return {
         "data": {"videos": 14, "seeds": 1, "image_size": 128},
-        "rewards": {"seeds": 1, "videos": 14, "images": 1000, "per_relation": 100, "pretrain_epochs": 20,
-                    "finetune_epochs": 25, "sweep": [0.0, 0.5, 1.0]},
+        "rewards": {"seeds": 1, "videos": 14, "images": 1000, "per_relation": 100, "pretrain_epochs": 30,
+                    "finetune_epochs": 15, "sweep": [0.0, 1.0]},
         "figures": {},
         "policies": {"obs": ["object", "rgb"], "rewards": ["oracle", "learned"], "seeds": [0],
                      "timesteps": {"object": 4000, "rgb": 3000}, "test_episodes": 100, "curve_every": 1000,
