@@ -56,6 +56,8 @@ class Config:
     """Seeds of the ablation (0: all of `seeds`)."""
     workers: int = 1
     """Runs trained at once, each in its own process (one torch thread each)."""
+    shaping_scale: float | None = None
+    """Shaping return per metre gained towards the goal; None: the reward provider's (R_gt 20, R_d 5)."""
 
 
 def run(config: Config) -> None:
@@ -129,7 +131,7 @@ def _train_and_evaluate(config: Config, job: tuple) -> tuple[list, list]:
         obs=obs, reward=reward, shaped=shaped, timesteps=steps, seed=seed, eval_every=config.curve_every,
         eval_episodes=config.curve_episodes, output=Path(config.output) / "policies", runs_dir=Path("runs"),
         progress=False, checkpoint_every=0, gradient_steps=config.rgb_gradient_steps if rgb else config.gradient_steps,
-        batch_size=config.rgb_batch_size if rgb else TrainConfig.batch_size,
+        batch_size=config.rgb_batch_size if rgb else TrainConfig.batch_size, shaping_scale=config.shaping_scale,
     )
     result = train(train_config)
     policy = load_policy(result.policy_dir)

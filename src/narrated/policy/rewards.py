@@ -2,10 +2,11 @@
 
 A provider answers two questions per episode: where the subject should end up (`goal`, computed once
 at reset) and whether the final scene achieves the goal (`success`). The env adds the shaping
-``shaping_scale * (d_before - d_after)`` on every step, with ``d`` the distance from the subject's centre
-to the goal (horizontal while held, 3D after the drop); the shaping telescopes over an episode, so the
-return is ``success + shaping_scale * (d_start - d_final)`` and it changes the learning speed, not the
-best policy. ``shaped=False`` in the env keeps only the binary reward (the ablation).
+``shaping_scale * (d_before - d_after)`` on every step (20 for R_gt, 5 for R_d), with ``d`` the
+distance from the subject's centre to the goal (horizontal while held, 3D after the drop); the shaping
+telescopes over an episode, so the return is ``success + shaping_scale * (d_start - d_final)`` and it
+changes the learning speed, not the best policy. ``shaped=False`` in the env keeps only the binary reward
+(the ablation).
 
 * `OracleReward` (R_gt): success is the ground-truth ``in`` rule; the goal is the true container centre
   at the height where the subject rests on its floor.
@@ -20,8 +21,12 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-#: Return per metre of distance gained towards the goal (the whole workspace is ~0.4 m across).
+#: Return per metre of distance gained towards the goal (the whole workspace is ~0.4 m across): R_d's
+#: goal is ~1 cm off the container centre, so it is shaped gently; R_gt's is exact, and a stronger pull
+#: makes its policies more precise (8000 selections, 3 seeds, unseen success 0.827 +- 0.040 at 5, 0.863
+#: +- 0.003 at 20; R_d at 20 fell from 0.945 to 0.883 unseen).
 SHAPING_SCALE = 5.0
+ORACLE_SHAPING_SCALE = 20.0
 
 
 @runtime_checkable
@@ -65,7 +70,7 @@ def resting_centre_in(scene, subject: int, container: int) -> np.ndarray:
 class OracleReward:
     """R_gt: the ground-truth ``in`` rule, shaped by the distance to the true container centre."""
 
-    shaping_scale = SHAPING_SCALE
+    shaping_scale = ORACLE_SHAPING_SCALE
 
     def goal(self, scene, episode, subject: int, container: int) -> np.ndarray:
         return resting_centre_in(scene, subject, container)

@@ -57,7 +57,7 @@ class Config:
     eval_episodes: int = 50
     """Test episodes per learning-curve point."""
     shaping_scale: float | None = None
-    """Shaping return per metre gained towards the goal; None: the reward provider's (5)."""
+    """Shaping return per metre gained towards the goal; None: the reward provider's (R_gt 20, R_d 5)."""
     synthesis_samples: int = 32
     """Placements analysis-by-synthesis samples per episode (learned reward)."""
     checkpoint_every: int = 5000

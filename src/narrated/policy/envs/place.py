@@ -229,7 +229,7 @@ class PlaceObjectEnv(gym.Env):
         render_mode: None or "rgb_array" (the workspace camera at 256 x 256, for videos).
         box_source: "projected" (3D bounding boxes projected, no render) or "render" (segmentation boxes)
             for the object observation.
-        shaping_scale: return per metre gained towards the goal; the provider's (5) if None.
+        shaping_scale: return per metre gained towards the goal; the provider's (R_gt 20, R_d 5) if None.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
