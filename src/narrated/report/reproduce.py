@@ -52,7 +52,8 @@ def budgets(full: bool) -> dict[str, dict[str, Any]]:
                         "finetune_epochs": 15, "sweep": [0.0, 0.25, 0.5, 0.75, 1.0]},
             "figures": {},
             "policies": {"obs": ["object", "rgb"], "rewards": ["oracle", "learned"], "seeds": [0, 1, 2],
-                         "timesteps": {"object": 8000, "rgb": 8000}, "test_episodes": 200, "curve_every": 2000,
+                         "timesteps": {"object": 8000, "rgb": 3000}, "rgb_batch_size": 64, "test_episodes": 200,
+                         "curve_every": 1000,
                          "curve_episodes": 50, "ablation": True, "instructions": INSTRUCTIONS},
             "report": {},
         }
@@ -62,7 +63,8 @@ def budgets(full: bool) -> dict[str, dict[str, Any]]:
                     "finetune_epochs": 15, "sweep": [0.0, 1.0]},
         "figures": {},
         "policies": {"obs": ["object", "rgb"], "rewards": ["oracle", "learned"], "seeds": [0],
-                     "timesteps": {"object": 4000, "rgb": 3000}, "test_episodes": 100, "curve_every": 1000,
+                     "timesteps": {"object": 3000, "rgb": 1500}, "rgb_batch_size": 64, "test_episodes": 100,
+                     "curve_every": 1000,
                      "curve_episodes": 30, "ablation": True, "instructions": INSTRUCTIONS},
         "report": {},
     }
@@ -217,7 +219,9 @@ def _policies(ctx) -> dict[str, Any]:
     total = len(jobs) * len(params["seeds"])
     for obs, reward, shaped in jobs:
         for seed in params["seeds"]:
-            config = TrainConfig(obs=obs, reward=reward, shaped=shaped, seed=params["seed"] + seed,
+            # RGB at the paper's batch of 512 costs ~2.5 s per gradient step on a CPU: batch 64 (stated).
+            batch = {"batch_size": params["rgb_batch_size"]} if obs == "rgb" else {}
+            config = TrainConfig(obs=obs, reward=reward, shaped=shaped, seed=params["seed"] + seed, **batch,
                                  timesteps=params["timesteps"][obs], eval_every=params["curve_every"],
                                  eval_episodes=params["curve_episodes"], output=ctx.folder / "policies",
                                  runs_dir=ctx.folder / "runs", progress=False, checkpoint_every=0)
@@ -263,6 +267,8 @@ def _policies(ctx) -> dict[str, Any]:
         notes.append(f"Quick budget: {params['timesteps']['object']} action selections per ObjectPolicyNet run and "
                      f"{params['timesteps']['rgb']} per RGBPolicyNet run, {len(params['seeds'])} seed(s), "
                      f"{params['test_episodes']} test episodes per split (the full run uses more).")
+    notes.append(f"RGBPolicyNet trains with batch {params['rgb_batch_size']}, not the paper's 512: one 512-image "
+                 "gradient step takes about 2.5 s on this CPU.")
     return {"runs": runs, "notes": notes, "images": images, "videos": videos,
             "tables": [{"header": header, "rows": rows, "caption": "Success rate by the ground-truth rule "
                         "(mean ± half the range over seeds), beside the paper's Table 2"}]}
