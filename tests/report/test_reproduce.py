@@ -14,7 +14,7 @@ def _tiny_budgets(full: bool):
                           "finetune_epochs": 1, "sweep": [0.0]}
     budgets["policies"] = {"obs": ["object"], "rewards": ["oracle", "learned"], "seeds": [0],
                            "timesteps": {"object": 60, "rgb": 60}, "rgb_batch_size": 8, "test_episodes": 3,
-                           "curve_every": 0,
+                           "workers": 1, "curve_every": 0,
                            "curve_episodes": 2, "ablation": False, "instructions": ["put the duck in the box"]}
     return budgets
 

@@ -53,7 +53,7 @@ def budgets(full: bool) -> dict[str, dict[str, Any]]:
             "figures": {},
             "policies": {"obs": ["object", "rgb"], "rewards": ["oracle", "learned"], "seeds": [0, 1, 2],
                          "timesteps": {"object": 8000, "rgb": 3000}, "rgb_batch_size": 64, "test_episodes": 200,
-                         "curve_every": 1000,
+                         "workers": 2, "curve_every": 1000,
                          "curve_episodes": 50, "ablation": True, "instructions": INSTRUCTIONS},
             "report": {},
         }
@@ -64,7 +64,7 @@ def budgets(full: bool) -> dict[str, dict[str, Any]]:
         "figures": {},
         "policies": {"obs": ["object", "rgb"], "rewards": ["oracle", "learned"], "seeds": [0],
                      "timesteps": {"object": 3000, "rgb": 1500}, "rgb_batch_size": 64, "test_episodes": 100,
-                     "curve_every": 1000,
+                     "workers": 2, "curve_every": 1000,
                      "curve_episodes": 30, "ablation": True, "instructions": INSTRUCTIONS},
         "report": {},
     }
@@ -196,27 +196,24 @@ def _figures(ctx) -> dict[str, Any]:
 
 def _policies(ctx) -> dict[str, Any]:
     """Train each (network, reward) policy, evaluate it on seen and unseen objects, record a few rollouts."""
+    import multiprocessing
+
     import numpy as np
     import torch
 
     from narrated.policy.benchmark import NET_NAMES, PAPER, REWARD_NAMES, _plot
-    from narrated.policy.checkpoint import load_policy
-    from narrated.policy.envs.place import PlaceObjectEnv
-    from narrated.policy.evaluate import evaluate
     from narrated.policy.instruct import Config as InstructConfig
     from narrated.policy.instruct import instruct
     from narrated.policy.train import Config as TrainConfig
-    from narrated.policy.train import train
     from narrated.reward.detector import RewardDetector
 
     torch.set_num_threads(1)
     params = ctx.params
-    detector = RewardDetector.load(ctx.inputs["rewards"]["hardneg"])
+    detector_path = ctx.inputs["rewards"]["hardneg"]
     jobs = [(obs, reward, True) for obs in params["obs"] for reward in params["rewards"]]
     if params["ablation"]:
         jobs.append(("object", "oracle", False))
-    runs, curves, policies = [], {}, {}
-    total = len(jobs) * len(params["seeds"])
+    work = []
     for obs, reward, shaped in jobs:
         for seed in params["seeds"]:
             # RGB at the paper's batch of 512 costs ~2.5 s per gradient step on a CPU: batch 64 (stated).
@@ -225,18 +222,19 @@ def _policies(ctx) -> dict[str, Any]:
                                  timesteps=params["timesteps"][obs], eval_every=params["curve_every"],
                                  eval_episodes=params["curve_episodes"], output=ctx.folder / "policies",
                                  runs_dir=ctx.folder / "runs", progress=False, checkpoint_every=0)
-            result = train(config, scorer=detector if reward == "learned" else None)
-            policy = load_policy(result.policy_dir)
-            success = {}
-            for split in ("seen", "unseen"):
-                env = PlaceObjectEnv(obs_mode=obs, split=split)
-                success[split] = evaluate(policy.act, env, params["test_episodes"])
-                env.close()
-            runs.append({"obs": obs, "reward": reward, "shaped": shaped, "seed": seed, **success,
-                         "train_s": result.wall_s})
-            curves.setdefault((obs, reward, shaped), []).append(result.curve)
-            policies.setdefault((obs, reward, shaped), str(result.policy_dir))
-            ctx.advance(len(runs) / (total + 1))
+            work.append((config, detector_path, params["test_episodes"], seed))
+    work.sort(key=lambda item: item[0].obs != "rgb")  # the long RGB runs first, so the workers finish together
+    runs, curves, policies = [], {}, {}
+    context = multiprocessing.get_context("spawn")
+    with context.Pool(params["workers"], maxtasksperchild=1) as pool:
+        for run in pool.imap_unordered(_policy_job, work):
+            key = (run["obs"], run["reward"], run["shaped"])
+            curves.setdefault(key, []).append(run.pop("curve"))
+            policies.setdefault(key, {})[run["seed"]] = run.pop("policy_dir")
+            runs.append(run)
+            ctx.advance(len(runs) / (len(work) + 1))
+    runs.sort(key=lambda r: (r["obs"], r["reward"], not r["shaped"], r["seed"]))
+    detector = RewardDetector.load(detector_path)
     images = []
     if params["curve_every"]:
         _plot(curves, ctx.folder / "learning_curves.png")
@@ -253,7 +251,8 @@ def _policies(ctx) -> dict[str, Any]:
         name = f"{NET_NAMES[obs]}({REWARD_NAMES[reward]}{'' if shaped else ', binary only'})"
         rows.append([name, *cells, *paper, len(group)])
     videos = []
-    best = policies.get(("object", "learned", True)) or next(iter(policies.values()))
+    by_seed = policies.get(("object", "learned", True)) or next(iter(policies.values()))
+    best = by_seed[min(by_seed)]
     for index, sentence in enumerate(params["instructions"]):
         path = ctx.folder / f"rollout_{index}.mp4"
         outcome = instruct(InstructConfig(sentence=sentence, policy=Path(best), video=path, seed=index),
@@ -272,6 +271,30 @@ def _policies(ctx) -> dict[str, Any]:
     return {"runs": runs, "notes": notes, "images": images, "videos": videos,
             "tables": [{"header": header, "rows": rows, "caption": "Success rate by the ground-truth rule "
                         "(mean ± half the range over seeds), beside the paper's Table 2"}]}
+
+
+def _policy_job(item) -> dict[str, Any]:
+    """Train and evaluate one policy run (in a worker process); its results and learning curve."""
+    import torch
+
+    from narrated.policy.checkpoint import load_policy
+    from narrated.policy.envs.place import PlaceObjectEnv
+    from narrated.policy.evaluate import evaluate
+    from narrated.policy.train import train
+    from narrated.reward.detector import RewardDetector
+
+    config, detector_path, test_episodes, seed = item
+    torch.set_num_threads(1)
+    scorer = RewardDetector.load(detector_path) if config.reward == "learned" else None
+    result = train(config, scorer=scorer)
+    policy = load_policy(result.policy_dir)
+    success = {}
+    for split in ("seen", "unseen"):
+        env = PlaceObjectEnv(obs_mode=config.obs, split=split)
+        success[split] = evaluate(policy.act, env, test_episodes)
+        env.close()
+    return {"obs": config.obs, "reward": config.reward, "shaped": config.shaped, "seed": seed, **success,
+            "train_s": result.wall_s, "curve": result.curve, "policy_dir": str(result.policy_dir)}
 
 
 def _report(ctx) -> dict[str, Any]:
