@@ -144,16 +144,7 @@ def build_benchmark(
                     bar.update(1)
     finally:
         renderer.close()
-    return BoxExamples(
-        sentences=[r[0] for r in rows],
-        subject_boxes=np.array([r[1] for r in rows], dtype=np.float32).reshape(-1, 4),
-        object_boxes=np.array([r[2] for r in rows], dtype=np.float32).reshape(-1, 4),
-        image_size=tuple(image_size),
-        relations=[r[3] for r in rows],
-        labels=np.array([r[4] for r in rows], dtype=np.float32),
-        true_relations=[r[5] for r in rows],
-        pairs=[r[6] for r in rows],
-    )
+    return BoxExamples.from_rows(rows, image_size)
 
 
 def accuracy_by_relation(predictions: np.ndarray, examples: BoxExamples,

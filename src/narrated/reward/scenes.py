@@ -48,6 +48,20 @@ class BoxExamples:
     def __len__(self) -> int:
         return len(self.sentences)
 
+    @classmethod
+    def from_rows(cls, rows: list[tuple], image_size: tuple[int, int]) -> BoxExamples:
+        """Examples from rows of (sentence, subject box, object box, relation, label, true relations, pair)."""
+        return cls(
+            sentences=[r[0] for r in rows],
+            subject_boxes=np.array([r[1] for r in rows], dtype=np.float32).reshape(-1, 4),
+            object_boxes=np.array([r[2] for r in rows], dtype=np.float32).reshape(-1, 4),
+            image_size=tuple(image_size),
+            relations=[r[3] for r in rows],
+            labels=np.array([r[4] for r in rows], dtype=np.float32),
+            true_relations=[r[5] for r in rows],
+            pairs=[r[6] for r in rows],
+        )
+
     def subset(self, index) -> BoxExamples:
         """The rows at `index` (a boolean mask or integer indices)."""
         index = np.flatnonzero(index) if np.asarray(index).dtype == bool else np.asarray(index, dtype=int)

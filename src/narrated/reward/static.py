@@ -150,18 +150,9 @@ def build_static_set(
                     continue
                 subject_box, object_box, truth = rendered
                 text = caption(_name(subject, pair_colors[0], rng), said, _name(reference, pair_colors[1], rng), rng)
-                rows.append((text, subject_box, object_box, said, "|".join(sorted(truth)),
+                rows.append((text, subject_box, object_box, said, 1.0, "|".join(sorted(truth)),
                              f"{subject.name}/{reference.name}"))
                 bar.update(1)
     finally:
         renderer.close()
-    return BoxExamples(
-        sentences=[r[0] for r in rows],
-        subject_boxes=np.array([r[1] for r in rows], dtype=np.float32).reshape(-1, 4),
-        object_boxes=np.array([r[2] for r in rows], dtype=np.float32).reshape(-1, 4),
-        image_size=tuple(image_size),
-        relations=[r[3] for r in rows],
-        labels=np.ones(len(rows), dtype=np.float32),
-        true_relations=[r[4] for r in rows],
-        pairs=[r[5] for r in rows],
-    )
+    return BoxExamples.from_rows(rows, image_size)
