@@ -11,8 +11,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import numpy as np
-
 from narrated.reward.scenes import BoxExamples
 
 FRAME = (128, 128)
@@ -82,18 +80,10 @@ def load_visual_genome(folder: str | Path, limit: int | None = None) -> BoxExamp
             if any(b[2] <= b[0] or b[3] <= b[1] for b in boxes):
                 continue
             subject, obj = _name(rel["subject"]), _name(rel["object"])
-            rows.append((f"{subject} {str(rel['predicate']).lower()} {obj}", *boxes, relation, f"{subject}/{obj}"))
+            rows.append((f"{subject} {str(rel['predicate']).lower()} {obj}", *boxes, relation, 1.0, "",
+                         f"{subject}/{obj}"))
             if limit is not None and len(rows) >= limit:
                 break
         if limit is not None and len(rows) >= limit:
             break
-    return BoxExamples(
-        sentences=[r[0] for r in rows],
-        subject_boxes=np.array([r[1] for r in rows], dtype=np.float32).reshape(-1, 4),
-        object_boxes=np.array([r[2] for r in rows], dtype=np.float32).reshape(-1, 4),
-        image_size=FRAME,
-        relations=[r[3] for r in rows],
-        labels=np.ones(len(rows), dtype=np.float32),
-        true_relations=["" for _ in rows],
-        pairs=[r[4] for r in rows],
-    )
+    return BoxExamples.from_rows(rows, FRAME)
