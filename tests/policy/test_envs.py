@@ -15,6 +15,8 @@ from narrated.policy.envs.place import (
     REGION_SIZE,
     TEST_SEED_START,
     PlaceObjectEnv,
+    box_features,
+    container_footprint_centre,
     sample_episode,
     workspace_camera,
 )
@@ -127,6 +129,23 @@ def test_offset_feature_points_from_subject_to_container():
     # the oracle brings the subject over the container: the fine offset is within a couple of cm
     assert np.abs(observation[12:14] * 0.05).max() < 0.02
     env.close()
+
+
+@pytest.mark.parametrize("split", ["seen", "unseen"])
+def test_container_footprint_centre_needs_no_height(split):
+    # box (3.5 cm), bowl (2.5 cm) and the taller unseen basket (5 cm): within ~1.5 cm and unbiased, each
+    env = PlaceObjectEnv(split=split)
+    errors: dict[str, list] = {}
+    for index in range(30):
+        env.reset(seed=TEST_SEED_START + index)
+        features = box_features(env.projected_box(env.container), (env._box_camera.width, env._box_camera.height))
+        estimate = container_footprint_centre(features, env._box_camera)
+        errors.setdefault(env.episode.task.container, []).append(estimate - np.asarray(env.episode.container_xy))
+    env.close()
+    for container, error in errors.items():
+        error = np.asarray(error)
+        assert np.linalg.norm(error, axis=1).max() < 0.015, container
+        assert np.abs(error.mean(axis=0)).max() < 0.004, container
 
 
 def test_box_source_is_checked():

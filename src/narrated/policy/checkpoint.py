@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 
 #: 2: the object observation grew from 16 to 20 features (table-plane offsets); version-1 object policies do not load.
-FORMAT_VERSION = 2
+#: 3: the container's offset is read from its footprint (`container_footprint_centre`), not a fixed plane.
+FORMAT_VERSION = 3
 
 
 @dataclass

@@ -77,8 +77,6 @@ OBS_IMAGE_SIZE = 72
 BOX_RENDER_SIZE = 128
 #: Scales (m) of the coarse and fine container-minus-subject offset features (`offset_features`).
 OFFSET_COARSE, OFFSET_FINE = 0.4, 0.05
-#: Height (m) at which a container's box centre is cast: its centre's height (1.6-2.1 cm for bowl, box, basket).
-CONTAINER_MID_HEIGHT = 0.018
 OFFSET_FEATURES = 4
 OBJECT_FEATURES = 2 * 5 + OFFSET_FEATURES + EPISODE_STEPS + 1
 BOX_SOURCES = ("projected", "render")
@@ -176,18 +174,39 @@ def offset_features(subject: np.ndarray, container: np.ndarray, camera) -> np.nd
     """The container-minus-subject offset on the table (x, y), coarse (/ `OFFSET_COARSE`) and fine (/ `OFFSET_FINE`).
 
     Read from the two box features and the camera's calibration: the subject's box centre is cast onto
-    the plane of the hold height (the robot knows where it holds), the container's onto the plane of
-    `CONTAINER_MID_HEIGHT`. In the image the held subject is seen ~20 cm above the container, a parallax
-    of ~0.2 of the image that changes across the workspace, so the raw box centres hide the centimetre
-    offsets the last moves need. Zeros unless both boxes are visible; fine offsets clipped to +-1.
+    the plane of the hold height (the robot knows where it holds); the container's footprint centre is
+    estimated from its box without knowing its height (`container_footprint_centre`). In the image the
+    held subject is seen ~20 cm above the container, a parallax of ~0.2 of the image that changes across
+    the workspace, so the raw box centres hide the centimetre offsets the last moves need. Zeros unless
+    both boxes are visible; fine offsets clipped to +-1.
     """
     if not (subject[4] and container[4]):
         return np.zeros(4, dtype=np.float32)
     size = np.array([camera.width, camera.height])
-    held = _plane_point(camera, subject[:2] * size, HOLD_HEIGHT)
-    target = _plane_point(camera, container[:2] * size, CONTAINER_MID_HEIGHT)
-    offset = (target - held)[:2]
+    held = _plane_point(camera, subject[:2] * size, HOLD_HEIGHT)[:2]
+    target = container_footprint_centre(container, camera)
+    offset = target - held
     return np.concatenate([offset / OFFSET_COARSE, np.clip(offset / OFFSET_FINE, -1.0, 1.0)]).astype(np.float32)
+
+
+def container_footprint_centre(container: np.ndarray, camera) -> np.ndarray:
+    """Where on the table (x, y) the centre of a container standing on it is, from its box features alone.
+
+    The box's bottom edge is the container's nearest point on the table (the camera looks down at it),
+    so casting the bottom-centre pixel onto z = 0 gives a point of its footprint's near side, wherever
+    its walls end; the footprint centre lies half its extent farther along the horizontal viewing
+    direction, with the extent read from the box's width cast at the same row (square and round
+    footprints extend as far in depth as across, at any yaw). No height is assumed: casting the box
+    centre onto one fixed plane at 1.8 cm (the previous feature) was off by ~1 cm for a
+    container taller than the training ones (the 5 cm basket; 0.5 cm for the 2.5 cm bowl).
+    """
+    size = np.array([camera.width, camera.height])
+    (cx, cy), (w, h) = container[:2] * size, container[2:4] * size
+    bottom = cy + h / 2
+    near = _plane_point(camera, (cx, bottom), 0.0)[:2]
+    left, right = (_plane_point(camera, (cx + side * w / 2, bottom), 0.0)[:2] for side in (-1, 1))
+    view = near - np.asarray(camera.eye, float)[:2]
+    return near + view / np.linalg.norm(view) * np.linalg.norm(right - left) / 2
 
 
 def _plane_point(camera, pixel, height: float) -> np.ndarray:
