@@ -54,6 +54,10 @@ class TeacherConfig:
         settle_frames: frames of free physics after the release.
         retreat_frames: frames for the arm to go back to rest.
         max_plan_attempts: target placements tried per relation before the next relation is tried.
+        beside_distance: (min, max) distance (m) between the reference's centre and a subject placed
+            behind / in front of / left of / right of it, along the relation's axis.
+        beside_spread: the sideways offset of such a placement, at most this fraction of its distance
+            (diagonal placements that the rule still accepts).
     """
 
     fps: float = 10.0
@@ -70,6 +74,8 @@ class TeacherConfig:
     settle_frames: int = 5
     retreat_frames: int = 4
     max_plan_attempts: int = 8
+    beside_distance: tuple[float, float] = (0.05, 0.14)
+    beside_spread: float = 0.35
 
 
 @dataclass
@@ -280,8 +286,9 @@ class Teacher:
         right, forward = scene.camera.right, scene.camera.forward
         axis = {"left of": -right, "right of": right, "behind": forward, "in front of": -forward}[relation]
         across = np.array([-axis[1], axis[0], 0.0])
-        distance = rng.uniform(0.08, 0.14)
-        xy = ref_centre[:2] + (distance * axis + rng.uniform(-0.25, 0.25) * distance * across)[:2]
+        distance = rng.uniform(*self.config.beside_distance)
+        spread = self.config.beside_spread
+        xy = ref_centre[:2] + (distance * axis + rng.uniform(-spread, spread) * distance * across)[:2]
         (x_low, x_high), (y_low, y_high) = WORKSPACE
         if not (x_low <= xy[0] <= x_high and y_low <= xy[1] <= y_high):
             return None
