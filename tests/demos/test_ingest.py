@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import json
-import shutil
 import subprocess
+import sys
 import wave
 from dataclasses import replace
 from pathlib import Path
@@ -213,5 +213,5 @@ def test_failure_while_writing_removes_the_staging_folder(tmp_path, video, trans
 
 def test_config_module_imports_cheaply():
     code = "import sys, narrated.demos.ingest; print(any(m in sys.modules for m in ('torch', 'faster_whisper', 'av')))"
-    python = shutil.which("python") or "python"
+    python = sys.executable
     assert subprocess.run([python, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "False"
