@@ -33,3 +33,22 @@ def test_consecutive_demonstrations_reuse_the_pair():
         pairs = [(d.subject_id, d.object_id) for d in teacher.demonstrations]
         repeats = sum(a == b for a, b in zip(pairs, pairs[1:], strict=False))
         assert repeats >= len(pairs) // 2
+
+
+def test_directional_placements_follow_the_configured_distance_and_spread():
+    config = TeacherConfig(beside_distance=(0.06, 0.07), beside_spread=0.1)
+    with TabletopScene(image_size=(32, 32), seed=3) as scene:
+        teacher = Teacher(scene, config)
+        subject, reference = scene.add_object("cube", (0.1, 0.1)), scene.add_object("box", (0.0, 0.0))
+        rng = np.random.default_rng(3)
+        centre = scene.centre(reference)[:2]
+        offsets = []
+        for relation in ("left of", "right of", "behind", "in front of"):
+            for _ in range(20):
+                target = teacher._sample_target(subject, reference, relation, rng)
+                if target is not None:
+                    offsets.append(np.asarray(target[:2]) - centre)
+        distances = np.linalg.norm(offsets, axis=1)
+        assert len(offsets) > 40
+        # along the axis 6-7 cm, sideways at most 10 % of that
+        assert distances.min() > 0.06 - 0.002 and distances.max() < 0.07 * np.hypot(1, 0.1) + 0.002

@@ -47,6 +47,11 @@ class Config:
     """Fewest demonstrations per video."""
     max_demos: int = 30
     """Most demonstrations per video."""
+    beside_distance: tuple[float, float] = (0.05, 0.14)
+    """(min, max) distance (m) from the reference of a subject placed behind / in front of / left of /
+    right of it (`narrated.sim.teacher.TeacherConfig`)."""
+    beside_spread: float = 0.35
+    """Sideways offset of such placements, at most this fraction of their distance."""
 
 
 def run(config: Config) -> None:
@@ -136,7 +141,8 @@ def _worker_job(job) -> None:
 def _teacher_config(config: Config):
     from narrated.sim.teacher import TeacherConfig
 
-    return TeacherConfig(fps=config.fps, demos=(config.min_demos, config.max_demos), split=config.split)
+    return TeacherConfig(fps=config.fps, demos=(config.min_demos, config.max_demos), split=config.split,
+                         beside_distance=tuple(config.beside_distance), beside_spread=config.beside_spread)
 
 
 def write_video_record(scene, config: Config, root: Path, seed: int) -> dict[str, Any]:
