@@ -23,8 +23,8 @@ import numpy as np
 
 #: Return per metre of distance gained towards the goal (the whole workspace is ~0.4 m across): R_d's
 #: goal is ~1 cm off the container centre, so it is shaped gently; R_gt's is exact, and a stronger pull
-#: makes its policies more precise (8000 selections, 3 seeds, unseen success 0.827 +- 0.040 at 5, 0.863
-#: +- 0.003 at 20; R_d at 20 fell from 0.945 to 0.883 unseen).
+#: makes its policies more precise (8000 selections, 3 seeds, policy format 2: unseen success 0.827 +- 0.040
+#: at 5, 0.863 +- 0.003 at 20; R_d at 20 fell from 0.945 to 0.883 unseen). Not re-tuned for format 3.
 SHAPING_SCALE = 5.0
 ORACLE_SHAPING_SCALE = 20.0
 
