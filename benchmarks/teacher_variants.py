@@ -31,12 +31,12 @@ from narrated.reward.pairs import demonstration_examples
 from narrated.reward.scenes import BoxExamples
 
 VALIDATION_SEED = 50
-#: name -> (beside_distance in metres, beside_spread)
+#: key -> (description, beside_distance in metres, beside_spread)
 VARIANTS = {
-    "8-14 cm, spread 25% (before)": ((0.08, 0.14), 0.25),
-    "5-14 cm, spread 35% (default)": ((0.05, 0.14), 0.35),
-    "4-12 cm, spread 45%": ((0.04, 0.12), 0.45),
-    "6-14 cm, spread 30%": ((0.06, 0.14), 0.30),
+    "before": ("8-14 cm, spread 25% (before)", (0.08, 0.14), 0.25),
+    "default": ("5-14 cm, spread 35% (default)", (0.05, 0.14), 0.35),
+    "nearer": ("4-12 cm, spread 45%", (0.04, 0.12), 0.45),
+    "between": ("6-14 cm, spread 30%", (0.06, 0.14), 0.30),
 }
 
 
@@ -55,20 +55,26 @@ def main() -> None:
     parser.add_argument("--cache", type=Path, default=Path("data/cache"))
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--videos", type=int, default=14, help="training videos per seed (the paper: 14)")
+    parser.add_argument("--variants", nargs="*", default=list(VARIANTS), choices=list(VARIANTS),
+                        help="which variants to run (default: all)")
     args = parser.parse_args()
     torch.set_num_threads(2)
     began = time.perf_counter()
-    print(f"command: python benchmarks/teacher_variants.py --out {args.out} --cache {args.cache} --seeds {args.seeds}")
+    print(f"command: python benchmarks/teacher_variants.py --out {args.out} --cache {args.cache} --seeds {args.seeds} "
+          f"--videos {args.videos} --variants {' '.join(args.variants)}")
     print("variant | HardNeg seen | HardNeg unseen | HardNeg-scratch seen | HardNeg-scratch unseen")
-    for name, (distance, spread) in VARIANTS.items():
+    for name in args.variants:
+        description, distance, spread = VARIANTS[name]
         results: dict[str, list[float]] = {}
         for seed in range(args.seeds):
             tag = f"{distance[0]:g}-{distance[1]:g}_{spread:g}"
-            data = args.cache / f"nvd_teacher_{tag}_14v_seed{seed}"
-            generate_dataset(GenerateConfig(out=data, videos=14, seed=1000 * seed, workers=args.workers,
+            data = args.cache / f"nvd_teacher_{tag}_{args.videos}v_seed{seed}"
+            generate_dataset(GenerateConfig(out=data, videos=args.videos, seed=1000 * seed, workers=args.workers,
                                             beside_distance=distance, beside_spread=spread), progress=False)
-            demos = demonstration_examples(data, videos=14)
+            demos = demonstration_examples(data, videos=args.videos)
             base = Config(data=data, out=args.out / "teacher_variants" / "current", seed=seed, runs=None,
+                          videos=args.videos,
                           progress=False, init=args.out / f"seed{seed}" / "pretrained")
             for row, config in (("HardNeg", base), ("HardNeg-scratch", replace(base, init=None))):
                 finetune(config, demos=demos)
@@ -79,7 +85,7 @@ def main() -> None:
                     accuracy = accuracy_by_relation(scores > thresholds, bench)["avg"]
                     results.setdefault(f"{row} {split}", []).append(accuracy)
         cells = [f"{np.mean(v):.3f} ± {np.std(v):.3f}" for v in results.values()]
-        print(f"{name} | " + " | ".join(cells), flush=True)
+        print(f"{description} | " + " | ".join(cells), flush=True)
     print(f"wall time {time.perf_counter() - began:.0f} s")
 
 
