@@ -24,6 +24,7 @@ import torch
 
 from narrated.demos.generate import Config as GenerateConfig
 from narrated.demos.generate import generate_dataset
+from narrated.reward.benchmark import cached_examples
 from narrated.reward.detector import RewardDetector
 from narrated.reward.evaluation import accuracy_by_relation, build_benchmark
 from narrated.reward.finetune import Config, finetune
@@ -41,12 +42,8 @@ VARIANTS = {
 
 
 def validation_set(cache: Path, split: str, seed: int) -> BoxExamples:
-    path = cache / f"validation_{split}_100_seed{VALIDATION_SEED + seed}.npz"
-    if path.is_file():
-        return BoxExamples.load(path)
-    examples = build_benchmark(100, VALIDATION_SEED + seed, split, progress=False)
-    examples.save(path)
-    return examples
+    return cached_examples(cache / f"validation_{split}_100_seed{VALIDATION_SEED + seed}.npz",
+                           lambda: build_benchmark(100, VALIDATION_SEED + seed, split, progress=False))
 
 
 def main() -> None:

@@ -47,11 +47,12 @@ class Config:
     """Fewest demonstrations per video."""
     max_demos: int = 30
     """Most demonstrations per video."""
-    beside_distance: tuple[float, float] = (0.05, 0.14)
+    beside_distance: tuple[float, float] | None = None
     """(min, max) distance (m) from the reference of a subject placed behind / in front of / left of /
-    right of it (`narrated.sim.teacher.TeacherConfig`)."""
-    beside_spread: float = 0.35
-    """Sideways offset of such placements, at most this fraction of their distance."""
+    right of it; None: the teacher's default, 5-14 cm (`narrated.sim.teacher.TeacherConfig`)."""
+    beside_spread: float | None = None
+    """Sideways offset of such placements, at most this fraction of their distance; None: the
+    teacher's default, 0.35."""
 
 
 def run(config: Config) -> None:
@@ -141,8 +142,10 @@ def _worker_job(job) -> None:
 def _teacher_config(config: Config):
     from narrated.sim.teacher import TeacherConfig
 
+    beside = {"beside_distance": tuple(config.beside_distance) if config.beside_distance else None,
+              "beside_spread": config.beside_spread}
     return TeacherConfig(fps=config.fps, demos=(config.min_demos, config.max_demos), split=config.split,
-                         beside_distance=tuple(config.beside_distance), beside_spread=config.beside_spread)
+                         **{key: value for key, value in beside.items() if value is not None})
 
 
 def write_video_record(scene, config: Config, root: Path, seed: int) -> dict[str, Any]:

@@ -50,7 +50,8 @@ class Config:
     """Show progress bars."""
 
 
-def _cached_examples(path: Path, build):
+def cached_examples(path: Path, build):
+    """The `BoxExamples` saved at `path`, or ``build()``'s, saved there first."""
     from narrated.reward.scenes import BoxExamples
 
     if path.is_file():
@@ -86,7 +87,7 @@ def run_seed(config: Config, seed: int) -> dict:
     folder = Path(config.out) / f"seed{seed}"
     cache = Path(config.cache)
     cache.mkdir(parents=True, exist_ok=True)
-    static = _cached_examples(cache / f"static_{config.images}_bias{config.bias}_seed{seed}.npz",
+    static = cached_examples(cache / f"static_{config.images}_bias{config.bias}_seed{seed}.npz",
                               lambda: build_static_set(config.images, seed, BiasModel.from_strength(config.bias),
                                                        progress=config.progress))
     pre = PretrainConfig(out=folder / "pretrained", images=config.images, bias=config.bias, seed=seed,
@@ -107,7 +108,7 @@ def run_seed(config: Config, seed: int) -> dict:
     checkpoints = {"Pretrained": pre.out, **{name: v.out for name, v in variants.items()}}
     results: dict = {}
     for split in ("seen", "unseen"):
-        bench = _cached_examples(cache / f"benchmark_v{BENCHMARK_VERSION}_{split}_{config.per_relation}_seed{seed}.npz",
+        bench = cached_examples(cache / f"benchmark_v{BENCHMARK_VERSION}_{split}_{config.per_relation}_seed{seed}.npz",
                                  lambda split=split: build_benchmark(config.per_relation, seed, split,
                                                                      progress=config.progress))
         for name, path in checkpoints.items():
@@ -128,10 +129,10 @@ def bias_sweep(config: Config) -> list[dict]:
     rows = []
     cache = Path(config.cache)
     for seed in range(config.sweep_seeds):
-        bench = _cached_examples(cache / f"benchmark_v{BENCHMARK_VERSION}_seen_{config.per_relation}_seed{seed}.npz",
+        bench = cached_examples(cache / f"benchmark_v{BENCHMARK_VERSION}_seen_{config.per_relation}_seed{seed}.npz",
                                  lambda seed=seed: build_benchmark(config.per_relation, seed, "seen"))
         for strength in config.sweep:
-            static = _cached_examples(cache / f"static_{config.images}_bias{strength}_seed{seed}.npz",
+            static = cached_examples(cache / f"static_{config.images}_bias{strength}_seed{seed}.npz",
                                       lambda s=strength, seed=seed: build_static_set(
                                           config.images, seed, BiasModel.from_strength(s), progress=config.progress))
             out = Path(config.out) / "bias_sweep" / f"bias{strength}_seed{seed}"
