@@ -1,7 +1,8 @@
 """Env speed: episodes per second for `object` and `rgb` observations against the raw ceiling.
 
 The ceiling, measured in the same run on the same scene: the renders an episode needs (T + 1 at the
-observation's size and kind; none for the default projected boxes of `object`) plus the drop's physics
+observation's render size and kind -- `RGB_SUPERSAMPLE` times 72 for `rgb`; none for the default
+projected boxes of `object`) plus the drop's physics
 steps and the T inverse-kinematics moves, timed as bare PyBullet calls. Also the vectorised option
 (SubprocVecEnv) for training and, with ``--learned``, the cost of the learned reward per episode
 (analysis-by-synthesis goal + the detector on the final render) with the shipped detector.
@@ -12,11 +13,14 @@ steps and the T inverse-kinematics moves, timed as bare PyBullet calls. Also the
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 
 import numpy as np
 
-from narrated.policy.envs.place import BOX_RENDER_SIZE, EPISODE_STEPS, OBS_IMAGE_SIZE, PlaceObjectEnv
+from narrated.policy.envs.place import BOX_RENDER_SIZE, EPISODE_STEPS, OBS_IMAGE_SIZE, RGB_SUPERSAMPLE, PlaceObjectEnv
+
+RGB_RENDER_SIZE = OBS_IMAGE_SIZE * RGB_SUPERSAMPLE
 
 
 def env_rate(obs_mode: str, episodes: int, box_source: str = "projected", reward="oracle") -> tuple[float, int]:
@@ -44,7 +48,9 @@ def ceiling(obs_mode: str, episodes: int, physics_steps: int, renders: int = EPI
     env = PlaceObjectEnv(obs_mode=obs_mode)
     env.reset(seed=0)
     scene, p = env.scene, env.scene._p
-    camera = env._rgb_camera if obs_mode == "rgb" else env._box_camera
+    camera = env._box_camera
+    if obs_mode == "rgb":
+        camera = dataclasses.replace(env._rgb_camera, width=RGB_RENDER_SIZE, height=RGB_RENDER_SIZE)
     flags = p.ER_NO_SEGMENTATION_MASK if obs_mode == "rgb" else 0
     start = time.perf_counter()
     for _ in range(episodes):
@@ -91,7 +97,7 @@ def main() -> None:
         rate, steps = env_rate(obs_mode, args.episodes, box_source)
         renders = 0 if (obs_mode, box_source) == ("object", "projected") else EPISODE_STEPS + 1
         top = ceiling(obs_mode, args.episodes, steps, renders)
-        size = OBS_IMAGE_SIZE if obs_mode == "rgb" else BOX_RENDER_SIZE
+        size = RGB_RENDER_SIZE if obs_mode == "rgb" else BOX_RENDER_SIZE
         name = f"{obs_mode}/{box_source}" if obs_mode == "object" else obs_mode
         print(f"{name:16s}: {rate:5.1f} episodes/s; ceiling {top:5.1f} ({renders} renders at "
               f"{size}px, {steps} physics steps, {EPISODE_STEPS} IK) -> {rate / top:.2f} of the ceiling")

@@ -12,12 +12,15 @@ from narrated.policy.envs import PLACE_OBJECT_ID
 from narrated.policy.envs.place import (
     EPISODE_STEPS,
     HOLD_HEIGHT,
+    OBS_IMAGE_SIZE,
     REGION_SIZE,
     TEST_SEED_START,
     PlaceObjectEnv,
     box_features,
     container_footprint_centre,
+    observation_camera,
     sample_episode,
+    supersampled_render,
     workspace_camera,
 )
 from narrated.policy.oracle import plan
@@ -30,12 +33,35 @@ def test_check_env(obs_mode):
     env.close()
 
 
-def test_workspace_camera_sees_region_at_both_heights():
-    camera = workspace_camera(72, 72)
+@pytest.mark.parametrize("make_camera", [workspace_camera, observation_camera])
+def test_cameras_see_region_at_both_heights(make_camera):
+    camera = make_camera(72, 72)
     half = np.asarray(REGION_SIZE) / 2
     corners = [(sx * half[0], sy * half[1], z) for sx in (-1, 1) for sy in (-1, 1) for z in (0.0, HOLD_HEIGHT)]
     pixels = camera.world_to_pixel(np.array(corners))
     assert (pixels >= 0).all() and (pixels < 72).all()
+
+
+def test_observation_camera_has_more_pixels_per_cm():
+    def pixels_per_cm(camera):
+        points = camera.world_to_pixel(np.array([[0, 0, 0], [0, 0.01, 0], [0.01, 0, 0]]))
+        return np.linalg.norm(points[1:] - points[0], axis=1)
+
+    assert (pixels_per_cm(observation_camera(72, 72)) > pixels_per_cm(workspace_camera(72, 72))).all()
+
+
+def test_supersampled_render_is_the_area_average():
+    import dataclasses
+
+    env = PlaceObjectEnv(obs_mode="rgb")
+    observation, _ = env.reset(seed=TEST_SEED_START)
+    camera = observation_camera(OBS_IMAGE_SIZE, OBS_IMAGE_SIZE)
+    big = env.scene.render(segmentation=False, camera=dataclasses.replace(camera, width=144, height=144)).rgb
+    expected = big.astype(float).reshape(72, 2, 72, 2, 3).mean(axis=(1, 3))
+    assert np.abs(observation["rgb"].astype(float) - expected).max() <= 0.5
+    np.testing.assert_array_equal(supersampled_render(env.scene, camera, 1),
+                                  env.scene.render(segmentation=False, camera=camera).rgb)
+    env.close()
 
 
 @pytest.mark.parametrize("split", ["seen", "unseen"])

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -9,7 +11,7 @@ from narrated.policy.checkpoint import load_policy
 from narrated.policy.envs.place import TEST_SEED_START, PlaceObjectEnv
 from narrated.policy.instruct import Config as InstructConfig
 from narrated.policy.instruct import InstructionError, instruct, task_from_sentence
-from narrated.policy.nets import PaperDQN
+from narrated.policy.nets import PaperDQN, RandomShiftReplayBuffer, random_shift
 from narrated.policy.train import Config, train
 
 
@@ -49,6 +51,68 @@ def test_rgb_policy_trains_and_loads(tmp_path):
     observation, _ = env.reset(seed=TEST_SEED_START)
     assert 0 <= policy.act(observation) < 4
     env.close()
+    meta_path = result.policy_dir / "config.json"
+    meta = json.loads(meta_path.read_text())
+    meta_path.write_text(json.dumps({**meta, "format_version": 3}))  # before the RGB camera changed
+    with pytest.raises(ValueError, match="retrain"):
+        load_policy(result.policy_dir)
+
+
+def test_format_3_object_policies_still_load(trained, tmp_path):
+    import shutil
+
+    result, _ = trained
+    copy = shutil.copytree(result.policy_dir, tmp_path / "old", ignore=shutil.ignore_patterns("resume"))
+    meta = json.loads((copy / "config.json").read_text())
+    (copy / "config.json").write_text(json.dumps({**meta, "format_version": 3}))
+    assert load_policy(copy).obs_mode == "object"
+    (copy / "config.json").write_text(json.dumps({**meta, "format_version": 2}))
+    with pytest.raises(ValueError, match="formats 3-"):
+        load_policy(copy)
+
+
+def test_rgb_policy_with_shift_augmentation_trains(tmp_path):
+    config = Config(obs="rgb", timesteps=30, learning_starts=10, batch_size=8, buffer_size=100, augment_shift=3,
+                    output=tmp_path / "out", runs_dir=tmp_path / "runs", progress=False, checkpoint_every=0)
+    assert load_policy(train(config).policy_dir).obs_mode == "rgb"
+    with pytest.raises(ValueError, match="obs='rgb'"):
+        train(Config(obs="object", augment_shift=3, output=tmp_path / "o", runs_dir=tmp_path / "runs"))
+
+
+def test_random_shift_moves_each_image_by_its_own_offset():
+    import torch
+
+    images = torch.randint(0, 256, (16, 3, 12, 12), dtype=torch.uint8)
+    shifted = random_shift(images, 2, np.random.default_rng(0))
+    assert shifted.shape == images.shape and shifted.dtype == torch.uint8
+    assert random_shift(images, 0) is images
+    offsets = set()
+    for image, out in zip(images, shifted, strict=True):
+        padded = torch.nn.functional.pad(image[None].float(), (2, 2, 2, 2), mode="replicate")[0]
+        found = [(dy, dx) for dy in range(5) for dx in range(5)
+                 if torch.equal(padded[:, dy : dy + 12, dx : dx + 12].to(torch.uint8), out)]
+        assert found, "every output is a crop of the replicate-padded input"
+        offsets.add(found[0])
+    assert len(offsets) > 1
+
+
+def test_shift_buffer_shifts_samples_only():
+    import gymnasium as gym
+
+    space = gym.spaces.Dict({"rgb": gym.spaces.Box(0, 255, (3, 8, 8), np.uint8),
+                             "step": gym.spaces.Box(0.0, 1.0, (2,), np.float32)})
+    buffer = RandomShiftReplayBuffer(10, space, gym.spaces.Discrete(4), device="cpu", pad=2)
+    rng = np.random.default_rng(1)
+    stored = []
+    for _ in range(10):
+        obs = {"rgb": rng.integers(0, 256, (1, 3, 8, 8), dtype=np.uint8), "step": np.zeros((1, 2), np.float32)}
+        stored.append(obs["rgb"][0].copy())
+        buffer.add(obs, obs, np.array([0]), np.array([0.0]), np.array([False]), [{}])
+    np.random.seed(0)
+    samples = buffer.sample(32)
+    assert samples.observations["rgb"].shape == (32, 3, 8, 8)
+    assert not all(any(np.array_equal(s, image) for s in stored) for image in samples.observations["rgb"].numpy())
+    assert all(any(np.array_equal(s, image) for s in stored) for image in buffer.observations["rgb"][:, 0])
 
 
 def test_staircase_exploration():

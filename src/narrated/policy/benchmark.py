@@ -52,6 +52,8 @@ class Config:
     """Gradient steps per 5 action selections, RGBPolicyNet runs (paper: 1)."""
     rgb_batch_size: int = 512
     """Minibatch of RGBPolicyNet runs (paper: 512; a CPU override when smaller: a 512-image step takes ~2 s)."""
+    rgb_augment_shift: int = 0
+    """RGBPolicyNet runs: shift replayed images by up to this many pixels (DrQ-style; 0: off, the paper)."""
     ablation_seeds: int = 0
     """Seeds of the ablation (0: all of `seeds`)."""
     workers: int = 1
@@ -132,6 +134,7 @@ def _train_and_evaluate(config: Config, job: tuple) -> tuple[list, list]:
         eval_episodes=config.curve_episodes, output=Path(config.output) / "policies", runs_dir=Path("runs"),
         progress=False, checkpoint_every=0, gradient_steps=config.rgb_gradient_steps if rgb else config.gradient_steps,
         batch_size=config.rgb_batch_size if rgb else TrainConfig.batch_size, shaping_scale=config.shaping_scale,
+        augment_shift=config.rgb_augment_shift if rgb else 0,
     )
     result = train(train_config)
     policy = load_policy(result.policy_dir)

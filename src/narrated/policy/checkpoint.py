@@ -15,7 +15,11 @@ import numpy as np
 
 #: 2: the object observation grew from 16 to 20 features (table-plane offsets); version-1 object policies do not load.
 #: 3: the container's offset is read from its footprint (`container_footprint_centre`), not a fixed plane.
-FORMAT_VERSION = 3
+#: 4: the RGB observation comes from `observation_camera`, anti-aliased; object observations are unchanged, so
+#: format-3 object policies still load.
+FORMAT_VERSION = 4
+#: The oldest format each observation mode still reads.
+OLDEST_READABLE = {"object": 3, "rgb": 4}
 
 
 @dataclass
@@ -78,10 +82,12 @@ def load_policy(directory: str | Path) -> Policy:
         raise FileNotFoundError(f"{directory} is not a policy checkpoint (no config.json); train one with "
                                 "`narrated train-policy`")
     meta = json.loads(meta_path.read_text())
-    if meta.get("format_version") != FORMAT_VERSION:
-        raise ValueError(f"{directory} has checkpoint format {meta.get('format_version')}, this version reads "
-                         f"{FORMAT_VERSION}; retrain with `narrated train-policy`")
-    obs_mode = meta["obs_mode"]
+    obs_mode = meta.get("obs_mode")
+    version = meta.get("format_version")
+    oldest = OLDEST_READABLE.get(obs_mode, FORMAT_VERSION)
+    if not isinstance(version, int) or not oldest <= version <= FORMAT_VERSION:
+        raise ValueError(f"{directory} has checkpoint format {version}; this version reads {obs_mode!r} policies "
+                         f"of formats {oldest}-{FORMAT_VERSION}; retrain with `narrated train-policy`")
     space = observation_space(obs_mode)
     if obs_mode == "rgb":  # SB3 trains on channel-first images
         image = space["rgb"]

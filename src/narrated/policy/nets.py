@@ -7,13 +7,18 @@
   and SB3's 4-way Q head).
 * `PaperDQN`: SB3's DQN with the paper's exploration schedule: 0.8, minus 0.1 every 1000 action
   selections (a staircase, floored at ``exploration_final``).
+* `RandomShiftReplayBuffer`: SB3's dict replay buffer whose sampled images are shifted by up to
+  ``pad`` pixels (replicate-padded, then cropped back), independently per image, as DrQ (Kostrikov,
+  Yarats & Fergus 2021) does for DQN from pixels; acting sees the images unshifted. Not in the paper.
 """
 
 from __future__ import annotations
 
 import gymnasium as gym
+import numpy as np
 import torch
 from stable_baselines3 import DQN
+from stable_baselines3.common.buffers import DictReplayBuffer
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
@@ -93,3 +98,39 @@ class PaperDQN(DQN):
         super()._on_step()
         self.exploration_rate = self.staircase_rate(self.num_timesteps)
         self.logger.record("rollout/exploration_rate", self.exploration_rate)
+
+
+def random_shift(images: torch.Tensor, pad: int, rng: np.random.Generator | None = None) -> torch.Tensor:
+    """Shift each image of (N, C, H, W) `images` by its own integer offset in [-pad, pad]^2, edges replicated."""
+    if pad <= 0:
+        return images
+    n, _, height, width = images.shape
+    padded = torch.nn.functional.pad(images.float(), (pad, pad, pad, pad), mode="replicate")
+    draw = rng.integers if rng is not None else np.random.randint
+    dy, dx = (torch.as_tensor(draw(0, 2 * pad + 1, size=n)) for _ in range(2))
+    rows = dy[:, None] + torch.arange(height)[None]
+    cols = dx[:, None] + torch.arange(width)[None]
+    shifted = padded[torch.arange(n)[:, None, None], :, rows[:, :, None], cols[:, None, :]]  # (N, H, W, C)
+    return shifted.permute(0, 3, 1, 2).to(images.dtype).contiguous()
+
+
+class RandomShiftReplayBuffer(DictReplayBuffer):
+    """A `DictReplayBuffer` whose sampled ``"rgb"`` observations (and next observations) are randomly shifted.
+
+    Offsets come from NumPy's global generator, which SB3 seeds with the model's seed, as it does for
+    the buffer's own sampling.
+
+    Args:
+        pad: the largest shift in pixels (0: no augmentation).
+        *args, **kwargs: passed to `DictReplayBuffer`.
+    """
+
+    def __init__(self, *args, pad: int = 4, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.pad = int(pad)
+
+    def _get_samples(self, batch_inds, env=None):
+        samples = super()._get_samples(batch_inds, env)
+        for observations in (samples.observations, samples.next_observations):
+            observations["rgb"] = random_shift(observations["rgb"], self.pad)
+        return samples

@@ -39,6 +39,8 @@ class Config:
     """Action selections before the first gradient step."""
     gamma: float = 0.99
     """Discount factor."""
+    augment_shift: int = 0
+    """RGB only: shift replayed images by up to this many pixels (DrQ-style augmentation; 0: off, the paper)."""
     target_update_interval: int = 50
     """Action selections between target-network updates (not fixed by the paper; 50 = every 10 gradient steps:
     with 500, a 4000-selection run updated its target 6 times and reached 0.45 seen vs 0.58)."""
@@ -119,7 +121,7 @@ def train(config: Config, scorer=None) -> TrainResult:
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     from narrated.policy.checkpoint import save_policy
-    from narrated.policy.nets import PaperDQN, policy_kwargs, policy_name
+    from narrated.policy.nets import PaperDQN, RandomShiftReplayBuffer, policy_kwargs, policy_name
 
     torch.set_num_threads(1)
     set_random_seed(config.seed)
@@ -139,9 +141,16 @@ def train(config: Config, scorer=None) -> TrainResult:
         print(f"resuming {config.run_name()} from {model.num_timesteps} action selections")
     else:
         buffer = config.buffer_size or (50_000 if config.obs == "rgb" else 100_000)
+        augment = {}
+        if config.augment_shift:
+            if config.obs != "rgb":
+                raise ValueError("augment_shift shifts images; it needs obs='rgb'")
+            augment = {"replay_buffer_class": RandomShiftReplayBuffer,
+                       "replay_buffer_kwargs": {"pad": config.augment_shift}}
         model = PaperDQN(
             policy_name(config.obs), env, learning_rate=config.learning_rate, buffer_size=buffer,
             learning_starts=config.learning_starts, batch_size=config.batch_size, gamma=config.gamma,
+            **augment,
             train_freq=config.train_freq, gradient_steps=config.gradient_steps,
             target_update_interval=config.target_update_interval,
             exploration_initial=config.exploration_initial, exploration_decay=config.exploration_decay,

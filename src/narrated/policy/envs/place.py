@@ -35,11 +35,16 @@ Observations (``obs_mode``):
   (``box_source="projected"``) the projection of each object's 3D bounding box (oriented with the
   body), computed without rendering -- amodal, sub-pixel, ~8x cheaper than an episode's renders;
   ``box_source="render"`` takes the tight boxes of the segmentation mask of a 128 x 128 render.
-* ``"rgb"``: a dict with ``"rgb"``, the 72 x 72 x 3 uint8 render, and ``"step"``, the same one-hot.
+* ``"rgb"``: a dict with ``"rgb"``, the 72 x 72 x 3 uint8 image, and ``"step"``, the same one-hot.
+  The image is the `observation_camera`'s view, rendered at `RGB_SUPERSAMPLE` times the size and
+  area-averaged (as a camera's pixels integrate light), so an edge between pixels shows as a blended
+  colour instead of jumping a whole pixel.
 
-Both use the workspace camera `WORKSPACE_CAMERA`, which sees the held subject anywhere it can go (the
-scene's default camera, which the reward detector is trained on, cuts it off at 20 cm height); the
-learned reward scores the final render of the default camera.
+The boxes use the `workspace_camera`, which sees the held subject anywhere it can go (the scene's
+default camera, which the reward detector is trained on, cuts it off at 20 cm height). The RGB
+observation's camera is higher and narrower: ~1.2 px per cm on the table across and in depth, where the
+workspace camera's 72 x 72 view gives 0.94 across and 0.62 in depth, while the task needs releases
+within ~2.5 cm. The learned reward scores the final render of the default camera.
 
 Rewards come from a `narrated.policy.rewards.RewardProvider` (oracle R_gt or learned R_d), shaped by the
 distance to its goal position unless ``shaped=False``.
@@ -74,6 +79,8 @@ SUBJECTS = {"seen": ("cube", "ball", "orange", "lego", "mug", "duck"), "unseen":
 CONTAINERS = {"seen": ("box", "bowl"), "unseen": ("basket",)}
 TEST_SEED_START = 1_000_000_000
 OBS_IMAGE_SIZE = 72
+#: The RGB observation is rendered at this multiple of `OBS_IMAGE_SIZE` and area-averaged (1: no anti-aliasing).
+RGB_SUPERSAMPLE = 2
 BOX_RENDER_SIZE = 128
 #: Scales (m) of the coarse and fine container-minus-subject offset features (`offset_features`).
 OFFSET_COARSE, OFFSET_FINE = 0.4, 0.05
@@ -87,6 +94,30 @@ def workspace_camera(width: int, height: int):
     from narrated.sim.camera import Camera
 
     return Camera(width, height, eye=(0.7, 0.0, 0.6), target=(0.0, 0.0, 0.08), fov=45.0)
+
+
+def observation_camera(width: int, height: int):
+    """The RGB observation's camera: higher and narrower than the workspace camera, the region filling the view.
+
+    Chosen by a grid search for the most pixels per cm (~1.2 on the table, ~1.4 at the hold height)
+    with the region plus container margins seen at the table and the hold height, from the robot's
+    opposite side so the held subject stays in front of the arm.
+    """
+    from narrated.sim.camera import Camera
+
+    return Camera(width, height, eye=(0.55, 0.0, 1.15), target=(-0.1, 0.0, 0.1), fov=26.0)
+
+
+def supersampled_render(scene, camera, factor: int) -> np.ndarray:
+    """`camera`'s uint8 RGB view of `scene`, rendered `factor` times larger and area-averaged to `camera`'s size."""
+    import dataclasses
+
+    if factor == 1:
+        return scene.render(segmentation=False, camera=camera).rgb
+    big = dataclasses.replace(camera, width=camera.width * factor, height=camera.height * factor)
+    rgb = scene.render(segmentation=False, camera=big).rgb.astype(np.float32)
+    rgb = rgb.reshape(camera.height, factor, camera.width, factor, 3).mean(axis=(1, 3))
+    return np.rint(rgb).astype(np.uint8)
 
 
 @dataclass(frozen=True)
@@ -283,7 +314,7 @@ class PlaceObjectEnv(gym.Env):
         self.shaping_scale = self.reward_provider.shaping_scale if shaping_scale is None else shaping_scale
         self.scene = TabletopScene(image_size=(BOX_RENDER_SIZE, BOX_RENDER_SIZE))
         self._box_camera = workspace_camera(BOX_RENDER_SIZE, BOX_RENDER_SIZE)
-        self._rgb_camera = workspace_camera(OBS_IMAGE_SIZE, OBS_IMAGE_SIZE)
+        self._rgb_camera = observation_camera(OBS_IMAGE_SIZE, OBS_IMAGE_SIZE)
         self._bodies: dict[str, int] = {}
         self.episode: Episode | None = None
         self.subject: int | None = None
@@ -427,8 +458,8 @@ class PlaceObjectEnv(gym.Env):
 
     def _get_obs(self):
         if self.obs_mode == "rgb":
-            view = self.scene.render(segmentation=False, camera=self._rgb_camera)
-            return {"rgb": view.rgb, "step": self._step_one_hot()}
+            rgb = supersampled_render(self.scene, self._rgb_camera, RGB_SUPERSAMPLE)
+            return {"rgb": rgb, "step": self._step_one_hot()}
         size = (BOX_RENDER_SIZE, BOX_RENDER_SIZE)
         if self.box_source == "render":
             boxes = self.scene.render(segmentation=True, camera=self._box_camera).boxes
