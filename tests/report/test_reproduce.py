@@ -13,7 +13,8 @@ def _tiny_budgets(full: bool):
     budgets["rewards"] = {"seeds": 1, "videos": 1, "images": 60, "per_relation": 8, "pretrain_epochs": 1,
                           "finetune_epochs": 1, "sweep": [0.0]}
     budgets["policies"] = {"obs": ["object"], "rewards": ["oracle", "learned"], "seeds": [0],
-                           "timesteps": {"object": 60, "rgb": 60}, "rgb_batch_size": 8, "test_episodes": 3,
+                           "timesteps": {"object": 60, "rgb": 60}, "rgb_batch_size": 8, "rgb_augment_shift": 2,
+                           "test_episodes": 3,
                            "workers": 1, "curve_every": 0,
                            "curve_episodes": 2, "ablation": False, "instructions": ["put the duck in the box"]}
     return budgets

@@ -52,7 +52,8 @@ def budgets(full: bool) -> dict[str, dict[str, Any]]:
                         "finetune_epochs": 15, "sweep": [0.0, 0.25, 0.5, 0.75, 1.0]},
             "figures": {},
             "policies": {"obs": ["object", "rgb"], "rewards": ["oracle", "learned"], "seeds": [0, 1, 2],
-                         "timesteps": {"object": 8000, "rgb": 3000}, "rgb_batch_size": 64, "test_episodes": 200,
+                         "timesteps": {"object": 8000, "rgb": 3000}, "rgb_batch_size": 64, "rgb_augment_shift": 4,
+                         "test_episodes": 200,
                          "workers": 2, "curve_every": 1000,
                          "curve_episodes": 50, "ablation": True, "instructions": INSTRUCTIONS},
             "report": {},
@@ -63,7 +64,8 @@ def budgets(full: bool) -> dict[str, dict[str, Any]]:
                     "finetune_epochs": 15, "sweep": [0.0, 1.0]},
         "figures": {},
         "policies": {"obs": ["object", "rgb"], "rewards": ["oracle", "learned"], "seeds": [0],
-                     "timesteps": {"object": 3000, "rgb": 1500}, "rgb_batch_size": 64, "test_episodes": 100,
+                     "timesteps": {"object": 3000, "rgb": 1500}, "rgb_batch_size": 64, "rgb_augment_shift": 4,
+                     "test_episodes": 100,
                      "workers": 2, "curve_every": 1000,
                      "curve_episodes": 30, "ablation": True, "instructions": INSTRUCTIONS},
         "report": {},
@@ -217,7 +219,9 @@ def _policies(ctx) -> dict[str, Any]:
     for obs, reward, shaped in jobs:
         for seed in params["seeds"]:
             # RGB at the paper's batch of 512 costs ~2.5 s per gradient step on a CPU: batch 64 (stated).
-            batch = {"batch_size": params["rgb_batch_size"]} if obs == "rgb" else {}
+            # Replayed images shifted by up to 4 px (DrQ-style), as Table 2's RGB rows (docs/policy.md).
+            batch = {"batch_size": params["rgb_batch_size"], "augment_shift": params["rgb_augment_shift"]}
+            batch = batch if obs == "rgb" else {}
             config = TrainConfig(obs=obs, reward=reward, shaped=shaped, seed=params["seed"] + seed, **batch,
                                  timesteps=params["timesteps"][obs], eval_every=params["curve_every"],
                                  eval_episodes=params["curve_episodes"], output=ctx.folder / "policies",
@@ -267,7 +271,8 @@ def _policies(ctx) -> dict[str, Any]:
                      f"{params['timesteps']['rgb']} per RGBPolicyNet run, {len(params['seeds'])} seed(s), "
                      f"{params['test_episodes']} test episodes per split (the full run uses more).")
     notes.append(f"RGBPolicyNet trains with batch {params['rgb_batch_size']}, not the paper's 512: one 512-image "
-                 "gradient step takes about 2.5 s on this CPU.")
+                 "gradient step takes about 2.5 s on this CPU; its replayed images are shifted by up to "
+                 f"{params['rgb_augment_shift']} px (DrQ-style augmentation, not in the paper).")
     return {"runs": runs, "notes": notes, "images": images, "videos": videos,
             "tables": [{"header": header, "rows": rows, "caption": "Success rate by the ground-truth rule "
                         "(mean ± half the range over seeds), beside the paper's Table 2"}]}
