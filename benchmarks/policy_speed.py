@@ -13,14 +13,11 @@ steps and the T inverse-kinematics moves, timed as bare PyBullet calls. Also the
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import time
 
 import numpy as np
 
-from narrated.policy.envs.place import BOX_RENDER_SIZE, EPISODE_STEPS, OBS_IMAGE_SIZE, RGB_SUPERSAMPLE, PlaceObjectEnv
-
-RGB_RENDER_SIZE = OBS_IMAGE_SIZE * RGB_SUPERSAMPLE
+from narrated.policy.envs.place import BOX_RENDER_SIZE, EPISODE_STEPS, RGB_RENDER_SIZE, PlaceObjectEnv
 
 
 def env_rate(obs_mode: str, episodes: int, box_source: str = "projected", reward="oracle") -> tuple[float, int]:
@@ -48,9 +45,7 @@ def ceiling(obs_mode: str, episodes: int, physics_steps: int, renders: int = EPI
     env = PlaceObjectEnv(obs_mode=obs_mode)
     env.reset(seed=0)
     scene, p = env.scene, env.scene._p
-    camera = env._box_camera
-    if obs_mode == "rgb":
-        camera = dataclasses.replace(env._rgb_camera, width=RGB_RENDER_SIZE, height=RGB_RENDER_SIZE)
+    camera = env._rgb_camera if obs_mode == "rgb" else env._box_camera
     flags = p.ER_NO_SEGMENTATION_MASK if obs_mode == "rgb" else 0
     start = time.perf_counter()
     for _ in range(episodes):

@@ -16,11 +16,11 @@ from narrated.policy.envs.place import (
     REGION_SIZE,
     TEST_SEED_START,
     PlaceObjectEnv,
+    area_average,
     box_features,
     container_footprint_centre,
     observation_camera,
     sample_episode,
-    supersampled_render,
     workspace_camera,
 )
 from narrated.policy.oracle import plan
@@ -50,17 +50,14 @@ def test_observation_camera_has_more_pixels_per_cm():
     assert (pixels_per_cm(observation_camera(72, 72)) > pixels_per_cm(workspace_camera(72, 72))).all()
 
 
-def test_supersampled_render_is_the_area_average():
-    import dataclasses
-
+def test_rgb_observation_is_the_area_average_of_a_twice_larger_render():
     env = PlaceObjectEnv(obs_mode="rgb")
     observation, _ = env.reset(seed=TEST_SEED_START)
-    camera = observation_camera(OBS_IMAGE_SIZE, OBS_IMAGE_SIZE)
-    big = env.scene.render(segmentation=False, camera=dataclasses.replace(camera, width=144, height=144)).rgb
+    big = env.scene.render(segmentation=False, camera=observation_camera(144, 144)).rgb
     expected = big.astype(float).reshape(72, 2, 72, 2, 3).mean(axis=(1, 3))
+    assert observation["rgb"].shape == (OBS_IMAGE_SIZE, OBS_IMAGE_SIZE, 3)
     assert np.abs(observation["rgb"].astype(float) - expected).max() <= 0.5
-    np.testing.assert_array_equal(supersampled_render(env.scene, camera, 1),
-                                  env.scene.render(segmentation=False, camera=camera).rgb)
+    assert area_average(big, 1) is big
     env.close()
 
 

@@ -220,8 +220,8 @@ def _policies(ctx) -> dict[str, Any]:
         for seed in params["seeds"]:
             # RGB at the paper's batch of 512 costs ~2.5 s per gradient step on a CPU: batch 64 (stated).
             # Replayed images shifted by up to 4 px (DrQ-style), as Table 2's RGB rows (docs/policy.md).
-            batch = {"batch_size": params["rgb_batch_size"], "augment_shift": params["rgb_augment_shift"]}
-            batch = batch if obs == "rgb" else {}
+            batch = ({"batch_size": params["rgb_batch_size"], "augment_shift": params["rgb_augment_shift"]}
+                     if obs == "rgb" else {})
             config = TrainConfig(obs=obs, reward=reward, shaped=shaped, seed=params["seed"] + seed, **batch,
                                  timesteps=params["timesteps"][obs], eval_every=params["curve_every"],
                                  eval_episodes=params["curve_episodes"], output=ctx.folder / "policies",

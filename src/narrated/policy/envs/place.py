@@ -81,6 +81,7 @@ TEST_SEED_START = 1_000_000_000
 OBS_IMAGE_SIZE = 72
 #: The RGB observation is rendered at this multiple of `OBS_IMAGE_SIZE` and area-averaged (1: no anti-aliasing).
 RGB_SUPERSAMPLE = 2
+RGB_RENDER_SIZE = OBS_IMAGE_SIZE * RGB_SUPERSAMPLE
 BOX_RENDER_SIZE = 128
 #: Scales (m) of the coarse and fine container-minus-subject offset features (`offset_features`).
 OFFSET_COARSE, OFFSET_FINE = 0.4, 0.05
@@ -108,16 +109,13 @@ def observation_camera(width: int, height: int):
     return Camera(width, height, eye=(0.55, 0.0, 1.15), target=(-0.1, 0.0, 0.1), fov=26.0)
 
 
-def supersampled_render(scene, camera, factor: int) -> np.ndarray:
-    """`camera`'s uint8 RGB view of `scene`, rendered `factor` times larger and area-averaged to `camera`'s size."""
-    import dataclasses
-
+def area_average(rgb: np.ndarray, factor: int) -> np.ndarray:
+    """A uint8 (H, W, 3) image shrunk `factor` times in each direction by averaging each factor x factor block."""
     if factor == 1:
-        return scene.render(segmentation=False, camera=camera).rgb
-    big = dataclasses.replace(camera, width=camera.width * factor, height=camera.height * factor)
-    rgb = scene.render(segmentation=False, camera=big).rgb.astype(np.float32)
-    rgb = rgb.reshape(camera.height, factor, camera.width, factor, 3).mean(axis=(1, 3))
-    return np.rint(rgb).astype(np.uint8)
+        return rgb
+    height, width = rgb.shape[0] // factor, rgb.shape[1] // factor
+    blocks = rgb.astype(np.float32).reshape(height, factor, width, factor, 3)
+    return np.rint(blocks.mean(axis=(1, 3))).astype(np.uint8)
 
 
 @dataclass(frozen=True)
@@ -314,7 +312,7 @@ class PlaceObjectEnv(gym.Env):
         self.shaping_scale = self.reward_provider.shaping_scale if shaping_scale is None else shaping_scale
         self.scene = TabletopScene(image_size=(BOX_RENDER_SIZE, BOX_RENDER_SIZE))
         self._box_camera = workspace_camera(BOX_RENDER_SIZE, BOX_RENDER_SIZE)
-        self._rgb_camera = observation_camera(OBS_IMAGE_SIZE, OBS_IMAGE_SIZE)
+        self._rgb_camera = observation_camera(RGB_RENDER_SIZE, RGB_RENDER_SIZE)  # area-averaged to 72 x 72
         self._bodies: dict[str, int] = {}
         self.episode: Episode | None = None
         self.subject: int | None = None
@@ -458,8 +456,8 @@ class PlaceObjectEnv(gym.Env):
 
     def _get_obs(self):
         if self.obs_mode == "rgb":
-            rgb = supersampled_render(self.scene, self._rgb_camera, RGB_SUPERSAMPLE)
-            return {"rgb": rgb, "step": self._step_one_hot()}
+            view = self.scene.render(segmentation=False, camera=self._rgb_camera)
+            return {"rgb": area_average(view.rgb, RGB_SUPERSAMPLE), "step": self._step_one_hot()}
         size = (BOX_RENDER_SIZE, BOX_RENDER_SIZE)
         if self.box_source == "render":
             boxes = self.scene.render(segmentation=True, camera=self._box_camera).boxes
