@@ -22,6 +22,7 @@ teddy      object     4.2 x 5.1 x 3.6 (teddy_vhacd, scale 0.5)             unsee
 domino     object     0.8 x 3.2 x 6.0 (domino, scale 1.2)                  unseen
 can        object     3.2 diameter x 5 (primitive cylinder)                unseen
 jenga      object     7.5 x 2.5 x 1.5 (jenga, scale 0.5)                   unseen
+board      object     9 x 9 x 2.4 (primitive box; flat top, supports "on") unseen
 box        container  5 x 5 inside, 3.5 high                               seen
 bowl       container  6 diameter inside, 2.5 high (12-sided ring)          seen
 tray       container  11 x 8 inside, 1.5 high                              seen
@@ -113,6 +114,8 @@ _ASSETS: tuple[AssetSpec, ...] = (
               dims=(0.016, 0.05), default_color="red"),
     AssetSpec("jenga", ("jenga block", "wooden block", "wooden bar"), "object", "unseen", "jenga/jenga.urdf",
               0.5, default_color="yellow"),
+    AssetSpec("board", ("cutting board", "chopping board", "wooden board"), "object", "unseen", primitive="box",
+              dims=(0.045, 0.045, 0.012), default_color="white", flat_top=True, mass=0.4),
     AssetSpec("box", ("container", "crate", "square box"), "container", "seen", primitive="walls",
               dims=(0.025, 0.025, 0.035), default_color="red", mass=0.0),
     AssetSpec("bowl", ("dish", "round bowl"), "container", "seen", primitive="ring", dims=(0.03, 0.03, 0.025),

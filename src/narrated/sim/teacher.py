@@ -154,7 +154,7 @@ def setup_scene(scene: TabletopScene, config: TeacherConfig, rng: np.random.Gene
     n_containers = 1 if count <= 3 else int(rng.integers(1, 3))
     chosen = list(rng.choice(len(containers), size=n_containers, replace=False))
     kinds = [containers[i] for i in chosen]
-    movable = [o for o in objects if o.name != "book"]
+    movable = [o for o in objects if not o.flat_top]  # supports are never carried
     supports = [o for o in objects if o.flat_top]
     picks = list(rng.choice(len(movable), size=count - n_containers, replace=False))
     kinds += [movable[i] for i in picks]
