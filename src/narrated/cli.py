@@ -8,8 +8,13 @@ modules must import cheaply: heavy imports (torch, pybullet) belong inside funct
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import importlib
+import io
+import os
 import sys
+import traceback
 
 COMMANDS: dict[str, str] = {
     "generate": "narrated.demos.generate",
@@ -35,22 +40,164 @@ def _normalise_argv(argv: list[str]) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Entry point of the `narrated` script."""
+    """Entry point of the `narrated` script: parse, validate, run, inside one error boundary.
+
+    Args:
+        argv: the arguments (default ``sys.argv[1:]``); ``--debug`` (or ``NARRATED_DEBUG=1``) anywhere
+            shows tracebacks of user errors too.
+
+    Raises:
+        SystemExit: always, except after a successful command called in-process: 0 for ``--help``,
+            `NarratedError.exit_code` (2) for a user mistake, 1 for an OS error or a bug, 130 on Ctrl-C.
+    """
+    argv = _normalise_argv(list(sys.argv[1:] if argv is None else argv))
+    debug = "--debug" in argv or os.environ.get("NARRATED_DEBUG", "") not in ("", "0")
+    argv = [a for a in argv if a != "--debug"]
+    command = argv[0] if argv and argv[0] in COMMANDS else None
+    try:
+        config, module = _parse(argv, command)
+        _prepare(config)
+        module.run(config)
+    except SystemExit as error:
+        raise _exit_from(error, command) from None
+    except BrokenPipeError:  # our stdout was closed (`narrated ... | head`): stop quietly, as Unix tools do
+        _quiet_stdout()
+        raise SystemExit(141) from None
+    except KeyboardInterrupt:
+        _fail(command, "interrupted; run the same command again to resume or redo it", 130, debug)
+    except BaseException as error:  # noqa: BLE001  (the boundary: every error leaves here as one line)
+        code, message = describe(error)
+        if code is None:
+            traceback.print_exc()
+            _fail(command, f"internal error, a bug in narrated (not in your input): {type(error).__name__}: "
+                           f"{error}; please report it with the traceback above", 1, debug=False)
+        _fail(command, message, code, debug)
+
+
+def _parse(argv: list[str], command: str | None):
+    """The command's config and module; tyro's multi-line usage errors become one line."""
     import tyro
 
-    argv = _normalise_argv(list(sys.argv[1:] if argv is None else argv))
+    from narrated.errors import deferred_validation
+
     modules = {name: importlib.import_module(path) for name, path in COMMANDS.items()}
-    config = tyro.extras.subcommand_cli_from_dict(
-        {name: module.Config for name, module in modules.items()},
-        args=argv,
-        prog="narrated",
-        description="Reward learning from narrated demonstrations.",
-    )
+    captured = io.StringIO()
+    try:
+        with contextlib.redirect_stderr(captured), deferred_validation():
+            config = tyro.extras.subcommand_cli_from_dict(
+                {name: module.Config for name, module in modules.items()},
+                args=argv,
+                prog="narrated",
+                description="Reward learning from narrated demonstrations.",
+            )
+    except SystemExit as error:
+        if error.code in (0, None):
+            sys.stderr.write(captured.getvalue())
+            raise
+        raise SystemExit(_line(command, _usage_message(captured.getvalue(), command))) from None
     for module in modules.values():
         if type(config) is module.Config:
-            module.run(config)
-            return
+            return config, module
     raise AssertionError(f"no command takes a {type(config).__name__}")
+
+
+def _prepare(config) -> None:
+    """Run the config's checks: ranges and choices (`validate`), then its files and folders (`check_paths`)."""
+    for name in ("validate", "check_paths"):
+        check = getattr(config, name, None)
+        if callable(check):
+            check()
+
+
+def _usage_message(box: str, command: str | None) -> str:
+    """The first line of tyro's boxed usage error, unwrapped, with a pointer to --help."""
+    lines = []
+    for raw in box.splitlines():
+        text = raw.strip()
+        border = text.startswith(("╭", "╰"))
+        text = text.strip("│").strip()
+        if border or not text or set(text) <= set("─━-"):
+            if lines:
+                break
+            continue
+        lines.append(text)
+    message = " ".join(lines) or "invalid command line"
+    message = message.replace("Unrecognized options:", "unrecognised option(s):")
+    where = f"narrated {command} --help" if command else "narrated --help"
+    if command is None and argv_hint(message):
+        message = f"{message}; commands are {', '.join(COMMANDS)}"
+    return f"{message}; see {where}"
+
+
+def argv_hint(message: str) -> bool:
+    """Whether a usage message is about the command name (so the list of commands helps)."""
+    return "unrecognised" in message or "subcommand" in message.lower()
+
+
+def describe(error: BaseException) -> tuple[int | None, str]:
+    """(exit code, one-line message) of an error the user can act on; (None, "") for a bug."""
+    from narrated.errors import NarratedError
+
+    if isinstance(error, NarratedError):
+        return error.exit_code, _one_line(str(error))
+    if isinstance(error, OSError) and error.errno in _OS_HINTS:
+        names = " -> ".join(str(n) for n in (error.filename, error.filename2) if n is not None)
+        where = f"{names}: " if names else ""
+        return 1, _one_line(f"{where}{error.strerror or error}; {_OS_HINTS[error.errno]}")
+    if isinstance(error, MemoryError):
+        return 1, "out of memory; use smaller settings (fewer videos, images or a smaller batch) or free memory"
+    return None, ""
+
+
+_OS_HINTS = {
+    errno.ENOSPC: "the disk is full: free some space (or choose another output folder) and run again; "
+                  "finished parts are kept",
+    errno.EDQUOT: "the disk quota is used up: free some space and run again",
+    errno.EROFS: "the file system is read-only: choose an output folder on a writable disk",
+    errno.EACCES: "permission denied: choose a path you can read and write",
+    errno.EPERM: "operation not permitted: choose a path you own",
+    errno.ENOTDIR: "a part of that path is a file, not a folder: check the path",
+    errno.EISDIR: "that is a folder where a file was expected: check the path",
+    errno.ENOENT: "no such file or folder: check the path",
+    errno.EEXIST: "it already exists: choose another path or remove it",
+    errno.ENAMETOOLONG: "the name is too long: choose a shorter path",
+    errno.EMFILE: "too many open files: raise the limit (ulimit -n) or use fewer workers",
+}
+
+
+def _quiet_stdout() -> None:
+    try:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    except (OSError, ValueError):  # stdout is not a real file (tests): nothing to silence
+        pass
+
+
+def _one_line(message: str) -> str:
+    return " ".join(message.split()) or "unknown error"
+
+
+def _line(command: str | None, message: str) -> str:
+    return f"narrated {command}: error: {message}" if command else f"narrated: error: {message}"
+
+
+def _fail(command: str | None, message: str, code: int, debug: bool) -> None:
+    if debug:
+        traceback.print_exc()
+    print(_line(command, message), file=sys.stderr)
+    raise SystemExit(code) from None
+
+
+def _exit_from(error: SystemExit, command: str | None) -> SystemExit:
+    """A SystemExit raised by a command: a message (``SystemExit("error: ...")``) is printed as one line."""
+    if not isinstance(error.code, str):
+        return error
+    message = error.code
+    if message.startswith("narrated"):
+        print(_one_line(message), file=sys.stderr)
+        return SystemExit(2 if ": error: " in message else 1)
+    message = message.removeprefix("error: ")
+    print(_line(command, _one_line(message)), file=sys.stderr)
+    return SystemExit(2)
 
 
 if __name__ == "__main__":

@@ -29,13 +29,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from narrated.errors import NarratedError
+
 FORMAT_VERSION = 1
 
 #: Box struct stored per object per frame: pixel coordinates, x right, y down, inclusive-exclusive.
 BOX_FIELDS = ("object_id", "label", "x1", "y1", "x2", "y2")
 
 
-class DatasetError(Exception):
+class DatasetError(NarratedError):
     """A dataset folder is missing something, is of another version, or is corrupt."""
 
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from narrated.errors import NarratedError
 from narrated.goals import RELATIONS, Goal
 from narrated.language import lexicon
 from narrated.language.relations import (
@@ -33,7 +34,7 @@ BACKENDS = ("rule", "spacy", "auto")
 Span = tuple[int, int]
 
 
-class ParseError(ValueError):
+class ParseError(NarratedError, ValueError):
     """An utterance could not be read as a spatial goal.
 
     Attributes:

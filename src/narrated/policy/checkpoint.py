@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from narrated.errors import NarratedError
+
 #: 2: the object observation grew from 16 to 20 features (table-plane offsets); version-1 object policies do not load.
 #: 3: the container's offset is read from its footprint (`container_footprint_centre`), not a fixed plane.
 #: 4: the RGB observation comes from `observation_camera`, anti-aliased; object observations are unchanged, so
@@ -20,6 +22,10 @@ import numpy as np
 FORMAT_VERSION = 4
 #: The oldest format each observation mode still reads.
 OLDEST_READABLE = {"object": 3, "rgb": 4}
+
+
+class PolicyCheckpointError(NarratedError, ValueError):
+    """A policy folder is missing, of another format version, corrupt, or not a policy at all."""
 
 
 @dataclass
@@ -56,20 +62,24 @@ def save_policy(model, directory: str | Path, obs_mode: str, config: dict) -> Pa
     from safetensors.torch import save_file
 
     from narrated import __version__
+    from narrated.demos.format import atomic_path
 
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     state = {k: v.detach().cpu().contiguous() for k, v in model.q_net.state_dict().items()}
-    save_file(state, directory / "model.safetensors")
+    with atomic_path(directory / "model.safetensors") as tmp:
+        save_file(state, str(tmp))
     meta = {"format_version": FORMAT_VERSION, "narrated_version": __version__, "obs_mode": obs_mode,
             "config": config}
-    (directory / "config.json").write_text(json.dumps(meta, indent=2, default=str))
+    with atomic_path(directory / "config.json") as tmp:  # written last: a folder with it is complete
+        tmp.write_text(json.dumps(meta, indent=2, default=str), encoding="utf-8")
     return directory
 
 
 def load_policy(directory: str | Path) -> Policy:
     """Rebuild a saved policy (see `save_policy`)."""
     import gymnasium as gym
+    from safetensors import SafetensorError
     from safetensors.torch import load_file
     from stable_baselines3.dqn.policies import QNetwork
 
@@ -77,17 +87,14 @@ def load_policy(directory: str | Path) -> Policy:
     from narrated.policy.nets import policy_kwargs
 
     directory = Path(directory)
-    meta_path = directory / "config.json"
-    if not meta_path.exists():
-        raise FileNotFoundError(f"{directory} is not a policy checkpoint (no config.json); train one with "
-                                "`narrated train-policy`")
-    meta = json.loads(meta_path.read_text())
+    meta = _read_meta(directory)
     obs_mode = meta.get("obs_mode")
     version = meta.get("format_version")
     oldest = OLDEST_READABLE.get(obs_mode, FORMAT_VERSION)
     if not isinstance(version, int) or not oldest <= version <= FORMAT_VERSION:
-        raise ValueError(f"{directory} has checkpoint format {version}; this version reads {obs_mode!r} policies "
-                         f"of formats {oldest}-{FORMAT_VERSION}; retrain with `narrated train-policy`")
+        raise PolicyCheckpointError(f"{directory} has checkpoint format {version}; this version reads "
+                                    f"{obs_mode!r} policies of formats {oldest}-{FORMAT_VERSION}; retrain with "
+                                    "`narrated train-policy`")
     space = observation_space(obs_mode)
     if obs_mode == "rgb":  # SB3 trains on channel-first images
         image = space["rgb"]
@@ -97,6 +104,34 @@ def load_policy(directory: str | Path) -> Policy:
     features = kwargs["features_extractor_class"](space)
     q_net = QNetwork(space, gym.spaces.Discrete(len(ACTIONS)), features, features.features_dim, net_arch=[],
                      normalize_images=True)
-    q_net.load_state_dict(load_file(directory / "model.safetensors"))
+    try:
+        q_net.load_state_dict(load_file(directory / "model.safetensors"))
+    except (OSError, RuntimeError, SafetensorError) as error:
+        raise PolicyCheckpointError(f"{directory / 'model.safetensors'} is missing, truncated or not this "
+                                    f"network's weights ({_first_line(error)}); retrain with "
+                                    "`narrated train-policy`") from error
     q_net.eval()
-    return Policy(q_net, obs_mode, meta["config"])
+    return Policy(q_net, obs_mode, meta.get("config", {}))
+
+
+def _read_meta(directory: Path) -> dict:
+    """The checkpoint's config.json, checked to describe a policy (not, e.g., a reward checkpoint)."""
+    meta_path = directory / "config.json"
+    if not meta_path.is_file():
+        raise PolicyCheckpointError(f"{directory} is not a policy checkpoint (no config.json); train one with "
+                                    "`narrated train-policy`")
+    try:
+        meta = json.loads(meta_path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise PolicyCheckpointError(f"{meta_path} is not valid JSON ({error}); retrain with "
+                                    "`narrated train-policy`") from error
+    if not isinstance(meta, dict) or meta.get("obs_mode") not in OLDEST_READABLE:
+        raise PolicyCheckpointError(f"{directory} is not a policy checkpoint (its config.json names no obs_mode "
+                                    "of object or rgb; a reward-detector checkpoint?); give a folder written by "
+                                    "`narrated train-policy`")
+    return meta
+
+
+def _first_line(error: BaseException) -> str:
+    text = str(error).strip()
+    return text.splitlines()[0] if text else type(error).__name__

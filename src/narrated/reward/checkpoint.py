@@ -13,12 +13,13 @@ from pathlib import Path
 from typing import Any
 
 from narrated.demos.format import atomic_path, write_json
+from narrated.errors import NarratedError
 
 CHECKPOINT_FORMAT = 1
 FILES = ("model.safetensors", "vocab.json")
 
 
-class CheckpointError(Exception):
+class CheckpointError(NarratedError):
     """A checkpoint folder is missing, of another format version, or its files were changed."""
 
 

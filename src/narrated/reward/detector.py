@@ -22,6 +22,7 @@ import torch
 
 from narrated.detect.base import Detection, SegmentationDetector
 from narrated.detect.matching import PhraseMatcher, match_goal
+from narrated.errors import NarratedError
 from narrated.goals import Goal
 from narrated.reward.checkpoint import load_checkpoint, save_checkpoint
 from narrated.reward.features import spatial_features
@@ -30,7 +31,7 @@ from narrated.reward.features import spatial_features
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "default"
 
 
-class ObjectNotFoundError(ValueError):
+class ObjectNotFoundError(NarratedError, ValueError):
     """The sentence's subject or object is not among the view's (confident) detections.
 
     Attributes:

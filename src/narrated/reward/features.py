@@ -5,11 +5,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from narrated.errors import NarratedError
+
 #: Tolerance (pixels) for boxes that poke out of the image by rounding.
 EDGE_TOLERANCE = 0.5
 
 
-class BoxError(ValueError):
+class BoxError(NarratedError, ValueError):
     """A box is not usable: NaN, zero or negative area, or outside the image."""
 
 
