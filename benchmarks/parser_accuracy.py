@@ -1,12 +1,19 @@
-"""Exact-match accuracy of the utterance parser's backends on the test fixture.
+"""Accuracy of the utterance parser's backends on the test fixture and the real-style instruction sets.
 
-An utterance counts as correct when the parsed (subject, relation, object) equals the expected goal
-exactly, or, for utterances the fixture marks as errors, when the parser raises the expected error
-(`UnsupportedRelationError` naming the relation, or `ParseError`).
+Fixture (`tests/language/data/parser_fixture.jsonl`): an utterance counts as correct when the parsed
+(subject, relation, object) equals the expected goal exactly, or, for utterances the fixture marks as
+errors, when the parser raises the expected error (`UnsupportedRelationError` naming the relation, or
+`ParseError`).
+
+Real-style sets (`tests/language/data/real_style/`, instructions worded like public robot and household
+datasets): an instruction counts as correct when the subject's head noun, the relation and the object's
+head noun are right (or the expected error is raised); whole-phrase matches are reported beside it. The
+held-out set is scored only when named.
 
 Usage::
 
-    python benchmarks/parser_accuracy.py [--backends rule spacy auto] [--show-failures]
+    python benchmarks/parser_accuracy.py [--backends rule spacy auto] [--sets fixture tuning held_out]
+        [--show-failures]
 """
 
 from __future__ import annotations
@@ -20,7 +27,9 @@ from pathlib import Path
 from narrated.goals import Goal
 from narrated.language import ParseError, UnsupportedRelationError, parse
 
-FIXTURE = Path(__file__).resolve().parents[1] / "tests" / "language" / "data" / "parser_fixture.jsonl"
+DATA = Path(__file__).resolve().parents[1] / "tests" / "language" / "data"
+FIXTURE = DATA / "parser_fixture.jsonl"
+REAL_STYLE = {"tuning": DATA / "real_style" / "tuning.txt", "held_out": DATA / "real_style" / "held_out.txt"}
 
 
 def load_fixture(path: Path = FIXTURE) -> list[dict]:
@@ -63,15 +72,92 @@ def evaluate(backend: str, entries: list[dict]) -> dict:
     return {"scores": scores, "failures": failures, "ms_per_utterance": 1000 * seconds / len(entries)}
 
 
+def load_real_style(path: Path) -> list[dict]:
+    """Entries of a real-style set: ``sentence | subject | relation | object`` or an expected error."""
+    entries = []
+    for number, line in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
+        if not line.strip() or line.startswith("#"):
+            continue
+        fields = [field.strip() for field in line.split("|")]
+        if fields[1:] == ["!parse"]:
+            entries.append({"sentence": fields[0], "error": "parse"})
+        elif len(fields) == 3 and fields[1] == "!unsupported":
+            entries.append({"sentence": fields[0], "error": "unsupported", "relation": fields[2]})
+        elif len(fields) == 4:
+            Goal(fields[1], fields[2], fields[3])  # a valid goal, or ValueError
+            entries.append({"sentence": fields[0], "subject": fields[1], "relation": fields[2], "object": fields[3]})
+        else:
+            raise ValueError(f"{path}:{number}: expected 'sentence | subject | relation | object', got {line!r}")
+    return entries
+
+
+def head(phrase: str) -> str:
+    """The head noun of a phrase: its last word, or for "A of B" the last word of A."""
+    return phrase.split(" of ")[0].split()[-1]
+
+
+def heads(text: str) -> str:
+    """An `outcome`/`expected` string with its subject and object phrases cut to their head nouns."""
+    if text.startswith("!"):
+        return text
+    subject, relation, obj = text.split(" | ")
+    return f"{head(subject)} | {relation} | {head(obj)}"
+
+
+def evaluate_real_style(backend: str, entries: list[dict]) -> dict:
+    """Head noun + relation accuracy (and whole-phrase accuracy) of one backend on a real-style set."""
+    results = [(entry, expected(entry), outcome(entry["sentence"], backend)) for entry in entries]
+    goals = [(want, got) for entry, want, got in results if "error" not in entry]
+    errors = [(want, got) for entry, want, got in results if "error" in entry]
+    scores = {
+        "head noun + relation": (sum(heads(w) == heads(g) for _, w, g in results), len(results)),
+        "goals (heads)": (sum(heads(w) == heads(g) for w, g in goals), len(goals)),
+        "goals (whole phrases)": (sum(w == g for w, g in goals), len(goals)),
+        "errors": (sum(w == g for w, g in errors), len(errors)),
+    }
+    failures = [(e["sentence"], w, g) for e, w, g in results if heads(w) != heads(g)]
+    return {"scores": scores, "failures": failures}
+
+
+def report_real_style(name: str, backends: list[str], show_failures: bool) -> None:
+    path = REAL_STYLE[name]
+    entries = load_real_style(path)
+    print(f"{name}: {path.relative_to(DATA.parents[2])} ({len(entries)} instructions)")
+    for backend in backends:
+        try:
+            report = evaluate_real_style(backend, entries)
+        except ImportError as error:
+            print(f"  {backend}: unavailable ({error})")
+            continue
+        parts = [f"{key} {hit}/{n} = {hit / n:.1%}" for key, (hit, n) in report["scores"].items() if n]
+        print(f"  {backend}: " + "; ".join(parts))
+        if show_failures:
+            for sentence, want, got in report["failures"]:
+                print(f"      {sentence!r}\n          expected {want}\n          got      {got}")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--backends", nargs="+", default=["rule", "spacy"])
+    parser.add_argument(
+        "--sets", nargs="+", choices=["fixture", *REAL_STYLE], default=["fixture", "tuning"],
+        help="what to score (the held-out set only when named)",
+    )
     parser.add_argument("--show-failures", action="store_true")
     args = parser.parse_args(argv)
-    entries = load_fixture()
     print(f"command: python benchmarks/parser_accuracy.py {' '.join(sys.argv[1:])}".rstrip())
+    if "fixture" in args.sets:
+        report_fixture(args.backends, args.show_failures)
+    for name in REAL_STYLE:
+        if name in args.sets:
+            report_real_style(name, args.backends, args.show_failures)
+    return 0
+
+
+def report_fixture(backends: list[str], show_failures: bool) -> None:
+    entries = load_fixture()
     print(f"fixture: {FIXTURE.relative_to(FIXTURE.parents[3])} ({len(entries)} utterances)")
-    for backend in args.backends:
+    for backend in backends:
         try:
             report = evaluate(backend, entries)
         except ImportError as error:
@@ -79,10 +165,9 @@ def main(argv: list[str] | None = None) -> int:
             continue
         parts = [f"{name} {hit}/{n} = {hit / n:.1%}" for name, (hit, n) in report["scores"].items() if n]
         print(f"{backend}: exact match " + "; ".join(parts) + f"; {report['ms_per_utterance']:.2f} ms/utterance")
-        if args.show_failures:
+        if show_failures:
             for sentence, want, got in report["failures"]:
                 print(f"    {sentence!r}\n        expected {want}\n        got      {got}")
-    return 0
 
 
 if __name__ == "__main__":
