@@ -102,11 +102,16 @@ def _parse(argv: list[str], command: str | None):
 
 
 def _prepare(config) -> None:
-    """Run the config's checks: ranges and choices (`validate`), then its files and folders (`check_paths`)."""
-    for name in ("validate", "check_paths"):
-        check = getattr(config, name, None)
-        if callable(check):
-            check()
+    """Check the config before any work: the shared field rules (`narrated.errors.check_fields`), its own
+    `validate()`, then its files and folders (`narrated.errors.check_paths`, its own `check_paths()`)."""
+    from narrated.errors import check_fields, check_paths
+
+    check_fields(config)
+    if callable(getattr(config, "validate", None)):
+        config.validate()
+    check_paths(config)
+    if callable(getattr(config, "check_paths", None)):
+        config.check_paths()
 
 
 def _usage_message(box: str, command: str | None) -> str:

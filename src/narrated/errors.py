@@ -166,3 +166,139 @@ def input_path(name: str, path: str | os.PathLike, kind: str = "any", hint: str 
         raise PathError(f"{flag(name)} {path} is a file, not a folder{tail}")
     if kind == "file" and not path.is_file():
         raise PathError(f"{flag(name)} {path} is a folder, not a file{tail}")
+
+
+# ---------------------------------------------------------------------------------------------- rules
+
+#: The CLI and the configs check every field of these names (`check_fields`), whatever the command:
+#: (kind, argument). Kinds: ``min`` (integer >= argument), ``pos`` (number > 0), ``unit`` (number in
+#: [0, 1]), ``range`` (integer in [low, high]), ``choice`` (one of a tuple, or a non-empty tuple of them).
+#: Upper bounds keep PyBullet and memory safe (a 100000-px render crashes Bullet).
+FIELD_RULES: dict[str, tuple[str, Any]] = {
+    **{name: ("min", 1) for name in (
+        "videos", "workers", "n_envs", "timesteps", "rgb_timesteps", "epochs", "pretrain_epochs",
+        "finetune_epochs", "batch_size", "rgb_batch_size", "k", "min_demos", "max_demos", "test_episodes",
+        "eval_episodes", "curve_episodes", "train_freq", "gradient_steps", "rgb_gradient_steps",
+        "target_update_interval", "exploration_every", "synthesis_samples", "embed_dim", "hidden",
+        "buffer_size")},
+    **{name: ("min", 0) for name in (
+        "seed", "eval_every", "curve_every", "checkpoint_every", "learning_starts", "narrated_negatives",
+        "later_negatives", "ablation_seeds", "sweep_seeds")},
+    "images": ("min", 2),
+    "per_relation": ("min", 2),
+    **{name: ("pos", None) for name in ("fps", "learning_rate", "lr", "margin", "pause")},
+    **{name: ("unit", None) for name in (
+        "bias", "exploration_initial", "exploration_decay", "exploration_final", "beside_spread")},
+    "gamma": ("gamma", None),
+    "shaping_scale": ("nonneg", None),
+    "image_size": ("range", (16, 1024)),
+    "augment_shift": ("range", (0, 16)),
+    "rgb_augment_shift": ("range", (0, 16)),
+    "obs": ("choice", ("object", "rgb")),
+    "reward": ("choice", ("oracle", "learned")),
+    "rewards": ("choice", ("oracle", "learned")),
+    "split": ("choice", ("seen", "unseen")),
+    "negatives": ("choice", ("hard", "random")),
+    "sweep": ("units", None),
+    "seeds": ("seeds", None),
+    "name": ("name", None),
+    "video_id": ("name", None),
+}
+
+#: Upper limits of counts, so that a typo cannot ask for days of work or all the memory.
+COUNT_LIMITS = {"videos": 10_000, "workers": 64, "n_envs": 64, "images": 1_000_000, "timesteps": 100_000_000,
+                "rgb_timesteps": 100_000_000, "min_demos": 100, "max_demos": 100, "buffer_size": 10_000_000,
+                "batch_size": 65_536, "rgb_batch_size": 65_536}
+
+
+def check_fields(config: Any) -> None:
+    """Check every field of a config dataclass that `FIELD_RULES` names; raise `ConfigError` on the first bad one."""
+    import dataclasses
+
+    for field in dataclasses.fields(config):
+        rule = FIELD_RULES.get(field.name)
+        value = getattr(config, field.name)
+        if rule is None or value is None:
+            continue
+        _apply(field.name, value, *rule)
+        if field.name in COUNT_LIMITS and isinstance(value, int) and value > COUNT_LIMITS[field.name]:
+            raise ConfigError(f"{flag(field.name)} must be at most {COUNT_LIMITS[field.name]}, got {value}")
+
+
+def _apply(name: str, value: Any, kind: str, argument: Any) -> None:
+    if kind == "min":
+        at_least(name, value, argument)
+    elif kind == "pos":
+        positive(name, value)
+    elif kind == "unit":
+        between(name, value, 0, 1, integer=False)
+    elif kind == "gamma":
+        between(name, value, 0, 1, integer=False, low_open=True, why="it is the discount factor")
+    elif kind == "nonneg":
+        at_least(name, value, 0, integer=False)
+    elif kind == "range":
+        between(name, value, *argument)
+        if name == "image_size" and value % 2:
+            raise ConfigError(f"{flag(name)} must be even (the H.264 encoder needs even sizes), got {value}; "
+                              f"try {value + 1}")
+    elif kind == "choice":
+        if isinstance(value, str):
+            one_of(name, value, argument)
+        else:
+            non_empty(name, tuple(value), argument)
+    elif kind == "units":
+        for item in value:
+            between(name, item, 0, 1, integer=False)
+    elif kind == "seeds":
+        _check_seeds(name, value)
+    elif kind == "name":
+        plain_name(value, flag(name))
+
+
+def _check_seeds(name: str, value: Any) -> None:
+    if isinstance(value, int) and not isinstance(value, bool):  # a count of seeds
+        at_least(name, value, 1)
+        return
+    values = tuple(value)
+    if not values:
+        raise ConfigError(f"{flag(name)} is empty: give at least one seed, e.g. {flag(name)} 0 1 2")
+    for item in values:
+        at_least(name, item, 0)
+    if len(set(values)) != len(values):
+        raise ConfigError(f"{flag(name)} repeats a seed ({', '.join(map(str, values))}); give each seed once")
+
+
+#: Path fields the CLI checks before a command starts (`check_paths`): output folders must be creatable
+#: and writable, inputs must exist. (kind, hint).
+PATH_RULES: dict[str, tuple[str, str]] = {
+    **{name: ("out", "") for name in ("out", "output", "runs", "runs_dir", "cache")},
+    "data": ("dir", "create a dataset with `narrated generate` or `narrated ingest`"),
+    "init": ("dir", "train one with `narrated pretrain`, or pass --init None to train from scratch"),
+    "pretrained": ("dir", "train one with `narrated pretrain`"),
+    "finetuned": ("dir", "train one with `narrated finetune`"),
+    "policy": ("dir", "train one with `narrated train-policy`"),
+    "visual_genome": ("dir", "give the folder holding relationships.json and image_data.json"),
+    "static": ("file", "it is written by `narrated pretrain` as static.npz"),
+    "transcript": ("file", "check the --transcript path"),
+}
+
+
+def check_paths(config: Any) -> None:
+    """Check the config's path fields named in `PATH_RULES`; raise `PathError` on the first bad one."""
+    import dataclasses
+
+    for field in dataclasses.fields(config):
+        value = getattr(config, field.name)
+        if field.name == "video" and isinstance(value, Path):  # instruct: an output file
+            output_folder("video", value.parent)
+            if value.is_dir():
+                raise PathError(f"--video {value} is a folder; give a file name such as rollout.mp4")
+            continue
+        rule = PATH_RULES.get(field.name)
+        if rule is None or value is None or not isinstance(value, (str, os.PathLike)):
+            continue
+        kind, hint = rule
+        if kind == "out":
+            output_folder(field.name, value)
+        else:
+            input_path(field.name, value, kind, hint)

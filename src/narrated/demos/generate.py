@@ -20,6 +20,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from narrated.errors import ConfigError, check_fields, validate_on_init
+
 EVAL_SEED_BASE = 1_000_000
 
 
@@ -53,6 +55,21 @@ class Config:
     beside_spread: float | None = None
     """Sideways offset of such placements, at most this fraction of their distance; None: the
     teacher's default, 0.35."""
+
+    def __post_init__(self) -> None:
+        validate_on_init(self)
+
+    def validate(self) -> None:
+        """Raise `narrated.errors.ConfigError` for a setting out of range or inconsistent with another."""
+        check_fields(self)
+        if self.max_demos < self.min_demos:
+            raise ConfigError(f"--max-demos ({self.max_demos}) is below --min-demos ({self.min_demos}); "
+                              "make --max-demos at least --min-demos")
+        if self.beside_distance is not None:
+            low, high = self.beside_distance
+            if not 0 < low <= high <= 1:
+                raise ConfigError(f"--beside-distance must be (min, max) metres with 0 < min <= max <= 1, "
+                                  f"got {self.beside_distance}")
 
 
 def run(config: Config) -> None:

@@ -10,6 +10,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Literal
 
+from narrated.errors import ConfigError, check_fields, validate_on_init
+
 
 @dataclass(frozen=True)
 class Config:
@@ -74,6 +76,18 @@ class Config:
     """Show a progress bar."""
     extra: dict = field(default_factory=dict)
     """Further keyword arguments for `PaperDQN` (advanced)."""
+
+    def __post_init__(self) -> None:
+        validate_on_init(self)
+
+    def validate(self) -> None:
+        """Raise `narrated.errors.ConfigError` for a setting out of range or inconsistent with another."""
+        check_fields(self)
+        if self.augment_shift and self.obs != "rgb":
+            raise ConfigError("--augment-shift shifts images; it needs --obs rgb")
+        if self.buffer_size is not None and self.buffer_size < self.batch_size:
+            raise ConfigError(f"--buffer-size ({self.buffer_size}) must hold at least one batch "
+                              f"(--batch-size {self.batch_size})")
 
     def run_name(self) -> str:
         return self.name or f"{self.obs}-{self.reward}{'' if self.shaped else '-binary'}-seed{self.seed}"

@@ -21,6 +21,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from narrated.errors import ConfigError, check_fields, validate_on_init
+
 STAGES = ("data", "rewards", "figures", "policies", "report")
 #: Instructions the trained policy is shown carrying out in the report (the last two name unseen objects).
 INSTRUCTIONS = ("put the duck inside the red box", "place the lego in the blue bowl",
@@ -41,6 +43,16 @@ class Config:
     """Stages to redo even if cached: data, rewards, figures, policies, report."""
     seed: int = 0
     """Base seed of every stage."""
+
+    def __post_init__(self) -> None:
+        validate_on_init(self)
+
+    def validate(self) -> None:
+        """Raise `narrated.errors.ConfigError` for a setting out of range or inconsistent with another."""
+        check_fields(self)
+        unknown = [name for name in self.force if name not in STAGES]
+        if unknown:
+            raise ConfigError(f"--force names unknown stage(s) {', '.join(unknown)}; stages are {', '.join(STAGES)}")
 
 
 def budgets(full: bool) -> dict[str, dict[str, Any]]:

@@ -15,6 +15,8 @@ import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+from narrated.errors import check_fields, validate_on_init
+
 ROWS = ("Pretrained", "RandomNeg", "HardNeg", "HardNeg-scratch", "Rule (2D boxes)")
 
 
@@ -48,6 +50,13 @@ class Config:
     """Also draw the retrieval, attention and score-over-time figures (seed 0)."""
     progress: bool = True
     """Show progress bars."""
+
+    def __post_init__(self) -> None:
+        validate_on_init(self)
+
+    def validate(self) -> None:
+        """Raise `narrated.errors.ConfigError` for a setting out of range or inconsistent with another."""
+        check_fields(self)
 
 
 def cached_examples(path: Path, build):

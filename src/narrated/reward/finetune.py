@@ -13,6 +13,8 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from narrated.errors import PathError, check_fields, validate_on_init
+
 
 @dataclass(frozen=True)
 class Config:
@@ -71,6 +73,21 @@ def grow_vocabulary(model, vocab, sentences: list[str]):
 
     from narrated.language.tokenize import tokenize
     from narrated.reward.model import ModelConfig, RelationModule
+    def __post_init__(self) -> None:
+        validate_on_init(self)
+
+    def validate(self) -> None:
+        """Raise `narrated.errors.ConfigError` for a setting out of range or inconsistent with another."""
+        check_fields(self)
+
+    def check_paths(self) -> None:
+        """Raise `narrated.errors.PathError` if random negatives have no static set to draw from."""
+        if self.negatives == "random":
+            path = self.static or (Path(self.init) / "static.npz" if self.init else None)
+            if path is None or not Path(path).is_file():
+                raise PathError("random negatives need a static set: pass --static FILE.npz or an --init folder "
+                                "with static.npz (written by `narrated pretrain`)")
+
 
     added = vocab.add(sorted({w for s in sentences for w in tokenize(s)} - set(vocab.words)))
     if not added:

@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from narrated.errors import check_fields, validate_on_init
+
 
 @dataclass(frozen=True)
 class Config:
@@ -18,6 +20,13 @@ class Config:
     """Folder for retrieval.png, attention.png and score_over_time.png."""
     cache: Path = Path("data/cache")
     """Where the test video is generated and kept."""
+
+    def __post_init__(self) -> None:
+        validate_on_init(self)
+
+    def validate(self) -> None:
+        """Raise `narrated.errors.ConfigError` for a setting out of range or inconsistent with another."""
+        check_fields(self)
 
 
 def run(config: Config) -> None:

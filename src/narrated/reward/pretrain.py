@@ -10,6 +10,8 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from narrated.errors import check_fields, validate_on_init
+
 
 @dataclass(frozen=True)
 class Config:
@@ -47,6 +49,13 @@ class Config:
     """Folder of TensorBoard logs (runs/pretrain__<name>__<seed>__<time>/)."""
     progress: bool = True
     """Show progress bars."""
+
+    def __post_init__(self) -> None:
+        validate_on_init(self)
+
+    def validate(self) -> None:
+        """Raise `narrated.errors.ConfigError` for a setting out of range or inconsistent with another."""
+        check_fields(self)
 
 
 def extra_words() -> list[str]:
