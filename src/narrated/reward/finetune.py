@@ -66,13 +66,6 @@ class Config:
     progress: bool = True
     """Show progress bars."""
 
-
-def grow_vocabulary(model, vocab, sentences: list[str]):
-    """Add the words of `sentences` the vocabulary lacks; returns a model with a larger embedding."""
-    import torch
-
-    from narrated.language.tokenize import tokenize
-    from narrated.reward.model import ModelConfig, RelationModule
     def __post_init__(self) -> None:
         validate_on_init(self)
 
@@ -88,6 +81,14 @@ def grow_vocabulary(model, vocab, sentences: list[str]):
                 raise PathError("random negatives need a static set: pass --static FILE.npz or an --init folder "
                                 "with static.npz (written by `narrated pretrain`)")
 
+
+
+def grow_vocabulary(model, vocab, sentences: list[str]):
+    """Add the words of `sentences` the vocabulary lacks; returns a model with a larger embedding."""
+    import torch
+
+    from narrated.language.tokenize import tokenize
+    from narrated.reward.model import ModelConfig, RelationModule
 
     added = vocab.add(sorted({w for s in sentences for w in tokenize(s)} - set(vocab.words)))
     if not added:
