@@ -1,10 +1,11 @@
 import json
 import shutil
 
+import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from narrated.demos.format import FORMAT_VERSION, DatasetError, NVDDataset
+from narrated.demos.format import FORMAT_VERSION, GRIPPER_COLUMNS, DatasetError, NVDDataset
 from narrated.demos.generate import Config, generate_dataset, video_id
 
 
@@ -26,8 +27,16 @@ def test_round_trip(tiny_dataset_factory):
             assert cue.text == demo["utterance"] and demo["success"]
     table = data.frames()
     assert {"video_id", "frame_index", "time", "boxes"} <= set(table.column_names)
-    plain = {"video_id", "frame_index", "time", "boxes"}
+    plain = {"video_id", "frame_index", "time", "boxes", *GRIPPER_COLUMNS}
     assert all(name.startswith("gt_") for name in set(table.column_names) - plain)
+    state, command = (np.asarray(table[name].to_pylist()) for name in GRIPPER_COLUMNS)
+    assert state.shape == command.shape == (table.num_rows, 4)
+    assert set(np.unique(command[:, 3])) == {0.0, 1.0}  # the teacher grasps and releases
+    closed = command[:, 3] == 1.0
+    assert state[closed, 3].max() < state[~closed, 3].min()  # the fingers close when commanded
+    moving = np.linalg.norm(np.diff(command[:, :3], axis=0), axis=1) > 1e-6
+    assert 0 < moving.mean() < 1
+    assert np.abs(state[:, :3] - command[:, :3]).max() < 0.05  # the arm follows the commands
     boxes = table["boxes"][0].as_py()
     assert boxes and {"object_id", "label", "x1", "y1", "x2", "y2"} <= set(boxes[0])
 

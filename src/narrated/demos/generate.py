@@ -226,6 +226,8 @@ def _frame_table(vid: str, frames, scene, fps: float):
             ],
             pa.list_(box_struct_type()),
         ),
+        "gripper_state": pa.array([f.gripper_state for f in frames], pa.list_(pa.float32(), 4)),
+        "gripper_command": pa.array([f.gripper_command for f in frames], pa.list_(pa.float32(), 4)),
         "gt_demo_index": pa.array([f.demo_index for f in frames], pa.int32()),
         "gt_poses": pa.array(
             [

@@ -26,7 +26,7 @@ import numpy as np
 from narrated.goals import RELATIONS
 from narrated.sim.assets import COLORS, AssetSpec, catalogue
 from narrated.sim.narration import narrate
-from narrated.sim.scene import REST_POSITION, TabletopScene
+from narrated.sim.scene import FINGER_JOINTS, REST_POSITION, TabletopScene
 
 DIRECTIONAL = ("behind", "in front of", "left of", "right of")
 #: Table area (x, y bounds, m) where the teacher places things: in view and within the arm's reach.
@@ -116,6 +116,10 @@ class Frame:
         demo_index: the demonstration under way.
         gt_poses: {handle: (x, y, z, qx, qy, qz, qw)} (ground truth).
         gt_relations: true relations of the demonstration's pair in this frame (ground truth).
+        gripper_state: the robot as rendered: fingertip centre x, y, z (m) and finger opening (rad;
+            0.35 open, 0.05 closed).
+        gripper_command: what the teacher commanded for this frame: fingertip target x, y, z (m) and
+            1.0 to close the gripper / 0.0 to open it.
     """
 
     index: int
@@ -124,6 +128,8 @@ class Frame:
     demo_index: int
     gt_poses: dict[int, tuple[float, ...]] = field(default_factory=dict)
     gt_relations: tuple[str, ...] = ()
+    gripper_state: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    gripper_command: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
 
 
 def fits_inside(subject_size, container: AssetSpec, slack: float = 0.004) -> bool:
@@ -196,6 +202,8 @@ class Teacher:
         self._frame_index = 0
         self._demo_index = 0
         self._pair: tuple[int, int] = (-1, -1)
+        self._target: np.ndarray | None = None  # the last commanded fingertip position
+        self._closed = False  # the commanded grip
         self._steps_per_frame = max(1, round(1 / (config.fps * scene.time_step)))
 
     def perform(self, rng: np.random.Generator) -> Iterator[Frame]:
@@ -321,12 +329,14 @@ class Teacher:
         yield from self._move(scene.gripper_position(), top + [0, 0, 0.05], config.approach_frames - 1)
         yield from self._move(top + [0, 0, 0.05], top, 1)
         scene.grasp(subject)
+        self._closed = True
         lifted = np.array([top[0], top[1], CARRY_HEIGHT])
         yield from self._move(top, lifted, config.lift_frames)
         yield from self._move(lifted, above_target, config.carry_frames, turn=(subject, scene.yaw(subject), yaw))
         held_offset = scene.centre(subject) - scene.gripper_position()
         yield from self._move(above_target, np.asarray(target) - held_offset, config.lower_frames)
         scene.release()
+        self._closed = False
         for _ in range(config.settle_frames):
             scene.step(self._steps_per_frame)
             yield self._frame()
@@ -342,7 +352,8 @@ class Teacher:
         for step in range(1, frames + 1):
             t = step / frames
             smooth = t * t * (3 - 2 * t)
-            self.scene.move_gripper(start + (end - start) * smooth)
+            self._target = start + (end - start) * smooth
+            self.scene.move_gripper(self._target)
             if turn is not None:
                 handle, yaw_from, yaw_to = turn
                 turned = yaw_from + (np.angle(np.exp(1j * (yaw_to - yaw_from)))) * smooth
@@ -362,9 +373,21 @@ class Teacher:
             poses[handle] = (*map(float, position), *map(float, orientation))
         subject, reference = self._pair
         truth = tuple(sorted(scene.relations(subject, reference))) if subject >= 0 else ()
-        frame = Frame(self._frame_index, view.rgb, view.boxes, len(self.demonstrations) - 1, poses, truth)
+        frame = Frame(self._frame_index, view.rgb, view.boxes, len(self.demonstrations) - 1, poses, truth,
+                      *self._gripper())
         self._frame_index += 1
         return frame
+
+
+    def _gripper(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """(gripper state, teacher's command) now; until the first move the command is to stay put."""
+        scene = self.scene
+        position = scene.gripper_position()
+        fingers = [sign * scene._p.getJointState(scene.robot, joint, physicsClientId=scene.client)[0]
+                   for joint, sign in FINGER_JOINTS.items()]
+        target = position if self._target is None else self._target
+        state = (*map(float, position), float(np.mean(fingers)))
+        return state, (*map(float, target), float(self._closed))
 
 
 def _size(scene: TabletopScene, handle: int) -> np.ndarray:
