@@ -8,11 +8,15 @@ telescopes over an episode, so the return is ``success + shaping_scale * (d_star
 changes the learning speed, not the best policy. ``shaped=False`` in the env keeps only the binary reward
 (the ablation).
 
-* `OracleReward` (R_gt): success is the ground-truth ``in`` rule; the goal is the true container centre
-  at the height where the subject rests on its floor.
+* `OracleReward` (R_gt): success is the ground-truth rule of the episode's relation; the goal
+  (`oracle_goal`) is a point that satisfies it with margin: for "in" the container centre at the height
+  where the subject rests on its floor, for "on" the middle of the support's top, for the directional
+  relations a point on the relation's axis from the reference's centre, the two objects
+  `narrated.policy.envs.tasks.DIRECTIONAL_GAP` apart (and at least 9 cm between centres, where the
+  rule's 4 cm margin is far behind).
 * `LearnedReward` (R_d): success is the reward detector's binary decision on the final render of the
   scene's default camera (the camera the detector was trained on); the goal is the analysis-by-synthesis
-  goal (`narrated.policy.synthesis`).
+  goal (`narrated.policy.synthesis`), for every relation.
 """
 
 from __future__ import annotations
@@ -59,24 +63,42 @@ class RewardProvider(Protocol):
 
 
 def resting_centre_in(scene, subject: int, container: int) -> np.ndarray:
-    """The subject's centre when it rests on the middle of the container's floor (the oracle goal)."""
+    """The subject's centre when it rests on the middle of the container's floor (the oracle goal of "in")."""
     from narrated.sim.assets import WALL_THICKNESS
 
-    low, high = (np.asarray(v) for v in scene._p.getAABB(subject, physicsClientId=scene.client))
+    low, high = scene.aabb(subject)
     base = scene.pose(container)[0]
     return np.array([base[0], base[1], base[2] + WALL_THICKNESS + (high[2] - low[2]) / 2])
 
 
+def oracle_goal(scene, episode, subject: int, reference: int) -> np.ndarray:
+    """Where R_gt pulls the subject's centre: a point that satisfies the episode's relation with margin."""
+    from narrated.policy.envs.tasks import directional_goal_xy, relation_axis
+
+    relation = episode.task.relation
+    if relation == "in":
+        return resting_centre_in(scene, subject, reference)
+    low, high = scene.aabb(subject)
+    half = (high - low) / 2
+    ref_low, ref_high = scene.aabb(reference)
+    if relation == "on":
+        return np.array([*((ref_low[:2] + ref_high[:2]) / 2), ref_high[2] + half[2]])
+    axis = np.abs(relation_axis(relation))
+    xy = directional_goal_xy(relation, (ref_low[:2] + ref_high[:2]) / 2, float(axis @ (ref_high - ref_low)[:2]) / 2,
+                             float(axis @ half[:2]))
+    return np.array([*xy, half[2]])
+
+
 class OracleReward:
-    """R_gt: the ground-truth ``in`` rule, shaped by the distance to the true container centre."""
+    """R_gt: the ground-truth rule of the episode's relation, shaped by the distance to `oracle_goal`."""
 
     shaping_scale = ORACLE_SHAPING_SCALE
 
     def goal(self, scene, episode, subject: int, container: int) -> np.ndarray:
-        return resting_centre_in(scene, subject, container)
+        return oracle_goal(scene, episode, subject, container)
 
     def success(self, scene, episode, subject: int, container: int) -> bool:
-        return "in" in scene.relations(subject, container)
+        return episode.task.relation in scene.relations(subject, container)
 
 
 class LearnedReward:

@@ -7,11 +7,20 @@ with the scene's default camera (the detector's), scores the (subject box, conta
 the relation module in one batch (identities are known, so only the relation matters), and keeps the
 best placement's centre as the goal. Goals are cached per episode.
 
-Plausible placements: the subject upright (as the gripper holds it), half of the centres uniform in a
-disc of `radius` around the container, half uniform over its opening. A placement whose centre lies
-`INSIDE_MARGIN` inside the container's inner footprint rests on the container's floor (an object wider
-than the opening leans on a wall but still counts as in, as the drop tests show); one whose footprint
-lies wholly outside the outer footprint rests on the table; one that would straddle a wall is discarded.
+Plausible placements, the subject upright (as the gripper holds it), by the sentence's relation:
+
+* "in": half of the centres uniform in a disc of `radius` around the container, half uniform over its
+  opening. A placement whose centre lies `INSIDE_MARGIN` inside the container's inner footprint rests
+  on the container's floor (an object wider than the opening leans on a wall but still counts as in,
+  as the drop tests show); one whose footprint lies wholly outside the outer footprint rests on the
+  table; one that would straddle a wall is discarded.
+* "on": half uniform over the support's top (resting on it), half in the disc (on the table).
+* the directional relations: uniform in a disc of `directional_radius` around the reference, on the
+  table, wholly outside the reference's footprint.
+
+The detector only sees the relation through the boxes, so every relation is synthesized the same way:
+one batched call scores all the visible placements, and the goal is the accepted placement nearest
+the consensus (centroid) of the accepted ones (`choose`).
 """
 
 from __future__ import annotations
@@ -35,14 +44,15 @@ class GoalSynthesizer:
         render_size: side of the square renders (pixels); the default camera's geometry.
         cache_size: episodes whose goals are kept.
         select: "consensus" or "argmax" (see the module docstring).
+        directional_radius: sampling disc radius around the reference for the directional relations (m).
     """
 
     def __init__(self, scorer, samples: int = 32, radius: float = 0.08, render_size: int = 64,
-                 cache_size: int = 4096, select: str = "consensus") -> None:
+                 cache_size: int = 4096, select: str = "consensus", directional_radius: float = 0.16) -> None:
         if select not in SELECTIONS:
             raise ValueError(f"select must be one of {SELECTIONS}, got {select!r}")
         self.scorer, self.samples, self.radius, self.render_size = scorer, samples, radius, render_size
-        self.select = select
+        self.select, self.directional_radius = select, directional_radius
         self.cache_size = cache_size
         self._cache: dict[tuple, np.ndarray] = {}
         self._scene = None
@@ -96,22 +106,46 @@ class GoalSynthesizer:
         )
         return np.asarray(centres), np.asarray(scores, dtype=float)
 
-    def _sample(self, scene, episode, subject: int, container: int) -> list[np.ndarray]:
+    def _sample(self, scene, episode, subject: int, reference: int) -> list[np.ndarray]:
+        scene.place(subject, (0.0, 0.0, 1.0), 0.0)
+        low, high = scene.aabb(subject)
+        half = (high - low) / 2
+        corners = np.array([[sx * half[0], sy * half[1]] for sx in (-1, 1) for sy in (-1, 1)])
+        rng = np.random.default_rng([episode.seed, 7])
+        relation = episode.task.relation
+        if relation == "in":
+            return self._sample_in(scene, episode, reference, rng, half, corners)
+        ref_low, ref_high = scene.aabb(reference)
+        middle = (ref_low[:2] + ref_high[:2]) / 2
+        if relation == "on":
+            around = self.samples // 2
+            top = middle + rng.uniform(-1, 1, (self.samples - around, 2)) * 0.8 * (ref_high[:2] - ref_low[:2]) / 2
+            on_top = [np.array([*xy, ref_high[2] + half[2] + 0.0005]) for xy in top]
+            return on_top + self._on_table(_disc(rng, middle, self.radius, around), corners, half, ref_low, ref_high)
+        return self._on_table(_disc(rng, middle, self.directional_radius, self.samples), corners, half, ref_low,
+                              ref_high)
+
+    @staticmethod
+    def _on_table(centres, corners, half, ref_low, ref_high) -> list[np.ndarray]:
+        """The centres whose footprint lies wholly outside the reference's, resting on the table."""
+        kept = []
+        for centre in centres:
+            points = centre + corners
+            overlap_x = points[:, 0].min() <= ref_high[0] and points[:, 0].max() >= ref_low[0]
+            overlap_y = points[:, 1].min() <= ref_high[1] and points[:, 1].max() >= ref_low[1]
+            if not (overlap_x and overlap_y):
+                kept.append(np.array([*centre, half[2] + 0.0005]))
+        return kept
+
+    def _sample_in(self, scene, episode, container: int, rng, half, corners) -> list[np.ndarray]:
         from narrated.sim.assets import WALL_THICKNESS, asset
 
         spec = asset(episode.task.container)
         inner_x, inner_y, _ = spec.dims
         round_ = spec.primitive == "ring"
-        scene.place(subject, (0.0, 0.0, 1.0), 0.0)
-        low, high = (np.asarray(v) for v in scene._p.getAABB(subject, physicsClientId=scene.client))
-        half = (high - low) / 2
-        corners = np.array([[sx * half[0], sy * half[1]] for sx in (-1, 1) for sy in (-1, 1)])
-        rng = np.random.default_rng([episode.seed, 7])
         around = self.samples // 2
-        angle = rng.uniform(0, 2 * math.pi, around)
-        distance = self.radius * np.sqrt(rng.uniform(0, 1, around))
         cx, cy = episode.container_xy
-        centres = [np.array([cx + d * math.cos(a), cy + d * math.sin(a)]) for a, d in zip(angle, distance, strict=True)]
+        centres = list(_disc(rng, (cx, cy), self.radius, around))
         # the other half over the container's opening, or almost none would rest inside it
         yaw = episode.container_yaw
         for lx, ly in rng.uniform(-1, 1, (self.samples - around, 2)) * (inner_x, inner_y):
@@ -147,5 +181,13 @@ class GoalSynthesizer:
     def _body(self, name: str) -> int:
         if name not in self._bodies:
             self._bodies[name] = self._scene.add_object(name, (5.0, 5.0 + len(self._bodies), 0.5))
-            self._scene._p.changeDynamics(self._bodies[name], -1, mass=0.0, physicsClientId=self._scene.client)
+            self._scene.set_static(self._bodies[name])
         return self._bodies[name]
+
+
+def _disc(rng: np.random.Generator, centre, radius: float, count: int) -> list[np.ndarray]:
+    """`count` points uniform in the disc of `radius` around `centre` (x, y)."""
+    angle = rng.uniform(0, 2 * math.pi, count)
+    distance = radius * np.sqrt(rng.uniform(0, 1, count))
+    cx, cy = centre
+    return [np.array([cx + d * math.cos(a), cy + d * math.sin(a)]) for a, d in zip(angle, distance, strict=True)]

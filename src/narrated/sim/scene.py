@@ -5,7 +5,10 @@ Every PyBullet call passes ``physicsClientId`` so that several scenes live in on
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -223,6 +226,70 @@ class TabletopScene:
         position, orientation = self._p.getBasePositionAndOrientation(handle, physicsClientId=self.client)
         return np.asarray(position), np.asarray(orientation)
 
+    def set_pose(self, handle: int, position, orientation) -> None:
+        """Put a body's base at `position` with quaternion `orientation` (xyzw), at rest (the inverse of `pose`)."""
+        p, cid = self._p, self.client
+        p.resetBasePositionAndOrientation(handle, list(position), list(orientation), physicsClientId=cid)
+        p.resetBaseVelocity(handle, (0, 0, 0), (0, 0, 0), physicsClientId=cid)
+
+    @contextmanager
+    def snapshot(self) -> Iterator[None]:
+        """Save the physics state and the arm's commanded pose; put both back on exit.
+
+        For what-if moves (e.g. the in-between gripper positions a video shows): whatever is moved,
+        grasped, released or simulated inside the block is undone, so what follows it runs exactly as
+        if the block had not been.
+        """
+        p, cid = self._p, self.client
+        state = p.saveState(physicsClientId=cid)
+        saved = (list(self._arm_pose), self._finger_pose, self._held)
+        try:
+            yield
+        finally:
+            p.restoreState(stateId=state, physicsClientId=cid)
+            p.removeState(state, physicsClientId=cid)
+            self._arm_pose, self._finger_pose, self._held = list(saved[0]), saved[1], saved[2]
+
+    def aabb(self, handle: int) -> tuple[np.ndarray, np.ndarray]:
+        """A body's world AABB (lower corner, upper corner)."""
+        low, high = self._p.getAABB(handle, physicsClientId=self.client)
+        return np.asarray(low), np.asarray(high)
+
+    def local_box_corners(self, handle: int) -> np.ndarray:
+        """The 8 corners (8, 3) of a body's AABB as it is posed now, relative to its base position.
+
+        Taken while the body is upright at yaw 0, they are its bounding box in the body frame (see
+        `rotation_matrix` to pose them).
+        """
+        low, high = self.aabb(handle)
+        base = self.pose(handle)[0]
+        return np.array([[b[0], c[1], d[2]] for b in (low, high) for c in (low, high) for d in (low, high)]) - base
+
+    def rotation_matrix(self, orientation) -> np.ndarray:
+        """The 3 x 3 rotation matrix of a quaternion (xyzw)."""
+        return np.asarray(self._p.getMatrixFromQuaternion(orientation)).reshape(3, 3)
+
+    def set_color(self, handle: int, color: str | None) -> None:
+        """Paint a body (every link) with a named colour (None: its asset's default); renders report it."""
+        spec = self.objects[handle].spec
+        color = color or spec.default_color
+        if color not in COLORS:
+            raise ValueError(f"unknown colour {color!r}; known colours: {', '.join(COLORS)}")
+        p, cid = self._p, self.client
+        for link in range(-1, p.getNumJoints(handle, physicsClientId=cid)):
+            p.changeVisualShape(handle, link, rgbaColor=COLORS[color], physicsClientId=cid)
+        self.objects[handle] = dataclasses.replace(self.objects[handle], color=color)
+
+    def set_static(self, handle: int, static: bool = True) -> None:
+        """Make a body static (mass 0: it neither falls nor is pushed) or give it back its asset's mass."""
+        mass = 0.0 if static else self.objects[handle].spec.mass
+        self._p.changeDynamics(handle, -1, mass=mass, physicsClientId=self.client)
+
+    def reset_arm(self) -> None:
+        """Put the arm's joints at 0 (IK starts from the current joints: a fixed start makes moves repeatable)."""
+        for joint in ARM_JOINTS:
+            self._p.resetJointState(self.robot, joint, 0.0, physicsClientId=self.client)
+
     def centre(self, handle: int) -> np.ndarray:
         """World centre of a body's AABB."""
         low, high = self._p.getAABB(handle, physicsClientId=self.client)
@@ -271,11 +338,16 @@ class TabletopScene:
         for joint, sign in FINGER_JOINTS.items():
             p.resetJointState(self.robot, joint, sign * self._finger_pose, physicsClientId=cid)
 
-    def settle(self, max_steps: int = 480, speed: float = 0.005, check_every: int = 12) -> int:
-        """Step physics until every free body moves slower than `speed` (m/s); returns the steps taken."""
+    def settle(self, max_steps: int = 480, speed: float = 0.005, check_every: int = 12, on_check=None) -> int:
+        """Step physics until every free body moves slower than `speed` (m/s); returns the steps taken.
+
+        `on_check`, if given, is called after every `check_every` steps (e.g. to render a video frame).
+        """
         p, cid = self._p, self.client
         for taken in range(0, max_steps, check_every):
             self.step(check_every)
+            if on_check is not None:
+                on_check()
             moving = False
             for handle, obj in self.objects.items():
                 if obj.spec.mass > 0 and (self._held is None or handle != self._held[0]):

@@ -1,4 +1,9 @@
-"""``narrated/PlaceObject-v0``: put the held subject inside a container with four discrete moves.
+"""``narrated/PlaceObject-v0`` and ``narrated/PlaceRelation-v0``: place the held subject with four discrete moves.
+
+``PlaceObject-v0`` is the paper's task, "in" only, described below; ``PlaceRelation-v0`` (the same
+class with ``relations=`` set) asks for any of the six relations, the relation told to the policy in the
+observation (`narrated.policy.observations`), with the layouts of `narrated.policy.envs.tasks`; its
+success is the ground-truth rule of the episode's relation.
 
 The task of the paper's section 4.2. A Kuka IIWA holds the subject with its centre
 `HOLD_HEIGHT` = 20 cm above the table, starting over the middle of the workspace region; a container
@@ -52,232 +57,80 @@ distance to its goal position unless ``shaped=False``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from narrated.goals import Goal
-
-EPISODE_STEPS = 5
-HOLD_HEIGHT = 0.20
-REGION_CENTRE = (0.0, 0.0)
-REGION_SIZE = (0.15, 0.40)
-#: (forward/backward, left/right) move of each step, metres.
-STEP_SCHEDULE: tuple[tuple[float, float], ...] = (
-    (0.063, 0.145),
-    (0.046, 0.099),
-    (0.031, 0.055),
-    (0.011, 0.033),
-    (0.006, 0.019),
+from narrated.goals import RELATIONS
+from narrated.policy.envs.tasks import (  # noqa: F401  (re-exported: the env's public vocabulary)
+    ACTIONS,
+    CONTAINERS,
+    DIRECTIONS,
+    EPISODE_STEPS,
+    HOLD_HEIGHT,
+    REGION_CENTRE,
+    REGION_SIZE,
+    STEP_SCHEDULE,
+    SUBJECTS,
+    TEST_SEED_START,
+    Episode,
+    Task,
+    release_offsets,
+    sample_episode,
+    sample_relation_episode,
 )
-ACTIONS = ("forward", "backward", "left", "right")
-#: Unit direction (x, y) of each action.
-DIRECTIONS = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
-SUBJECTS = {"seen": ("cube", "ball", "orange", "lego", "mug", "duck"), "unseen": ("can", "domino", "teddy")}
-CONTAINERS = {"seen": ("box", "bowl"), "unseen": ("basket",)}
-TEST_SEED_START = 1_000_000_000
-OBS_IMAGE_SIZE = 72
-#: The RGB observation is rendered at this multiple of `OBS_IMAGE_SIZE` and area-averaged (1: no anti-aliasing).
-RGB_SUPERSAMPLE = 2
-RGB_RENDER_SIZE = OBS_IMAGE_SIZE * RGB_SUPERSAMPLE
-BOX_RENDER_SIZE = 128
-#: Scales (m) of the coarse and fine container-minus-subject offset features (`offset_features`).
-OFFSET_COARSE, OFFSET_FINE = 0.4, 0.05
-OFFSET_FEATURES = 4
-OBJECT_FEATURES = 2 * 5 + OFFSET_FEATURES + EPISODE_STEPS + 1
+from narrated.policy.observations import (  # noqa: F401  (re-exported)
+    BOX_RENDER_SIZE,
+    GOAL_ENCODINGS,
+    OBJECT_FEATURES,
+    OBS_IMAGE_SIZE,
+    OFFSET_COARSE,
+    OFFSET_FEATURES,
+    OFFSET_FINE,
+    RGB_RENDER_SIZE,
+    RGB_SUPERSAMPLE,
+    area_average,
+    box_features,
+    container_footprint_centre,
+    observation_camera,
+    observation_space,
+    offset_features,
+    project_box,
+    relation_one_hot,
+    workspace_camera,
+)
+
 BOX_SOURCES = ("projected", "render")
-
-
-def workspace_camera(width: int, height: int):
-    """The observation camera: behind the default one, higher, looking at the workspace (sees 0-23 cm up)."""
-    from narrated.sim.camera import Camera
-
-    return Camera(width, height, eye=(0.7, 0.0, 0.6), target=(0.0, 0.0, 0.08), fov=45.0)
-
-
-def observation_camera(width: int, height: int):
-    """The RGB observation's camera: higher and narrower than the workspace camera, the region filling the view.
-
-    Chosen by a grid search for the most pixels per cm (~1.2 on the table, ~1.4 at the hold height)
-    with the region plus container margins seen at the table and the hold height, from the robot's
-    opposite side so the held subject stays in front of the arm.
-    """
-    from narrated.sim.camera import Camera
-
-    return Camera(width, height, eye=(0.55, 0.0, 1.15), target=(-0.1, 0.0, 0.1), fov=26.0)
-
-
-def area_average(rgb: np.ndarray, factor: int) -> np.ndarray:
-    """A uint8 (H, W, 3) image shrunk `factor` times in each direction by averaging each factor x factor block."""
-    if factor == 1:
-        return rgb
-    height, width = rgb.shape[0] // factor, rgb.shape[1] // factor
-    blocks = rgb.astype(np.float32).reshape(height, factor, width, factor, 3)
-    return np.rint(blocks.mean(axis=(1, 3))).astype(np.uint8)
-
-
-@dataclass(frozen=True)
-class Task:
-    """What to put where, without the layout: the instruction's nouns resolved to catalogue assets.
-
-    Attributes:
-        subject: catalogue name of the object to place.
-        container: catalogue name of the container.
-        container_color: colour of the container (named in the sentence).
-        subject_color: colour of the subject (None: the asset's default).
-    """
-
-    subject: str
-    container: str
-    container_color: str
-    subject_color: str | None = None
-
-    @property
-    def goal(self) -> Goal:
-        return Goal(self.subject, "in", f"{self.container_color} {self.container}")
-
-    @property
-    def sentence(self) -> str:
-        return f"put the {self.subject} inside the {self.container_color} {self.container}"
-
-
-@dataclass(frozen=True)
-class Episode:
-    """One episode's layout, a pure function of its seed (see `sample_episode`).
-
-    Attributes:
-        seed: the episode seed.
-        task: subject, container and colours.
-        container_xy: container centre on the table (m).
-        container_yaw: container yaw (rad).
-    """
-
-    seed: int
-    task: Task
-    container_xy: tuple[float, float]
-    container_yaw: float
-
-
-def sample_episode(seed: int, split: str = "seen", task: Task | None = None) -> Episode:
-    """The episode of a seed: the task (unless given) from `split`'s assets, then the container's pose."""
-    from narrated.sim.assets import COLORS
-
-    if split not in SUBJECTS:
-        raise ValueError(f"split must be 'seen' or 'unseen', got {split!r}")
-    rng = np.random.default_rng(seed)
-    colors = sorted(COLORS)
-    drawn = Task(
-        subject=str(rng.choice(SUBJECTS[split])),
-        container=str(rng.choice(CONTAINERS[split])),
-        container_color=str(rng.choice(colors)),
-    )
-    offset = (rng.uniform(-0.5, 0.5, size=2) * np.asarray(REGION_SIZE)).tolist()
-    yaw = float(rng.uniform(0.0, 2 * np.pi))
-    xy = (REGION_CENTRE[0] + offset[0], REGION_CENTRE[1] + offset[1])
-    return Episode(seed, task or drawn, xy, yaw)
-
-
-def release_offsets(actions: np.ndarray) -> np.ndarray:
-    """Gripper displacement (x, y) after each action sequence of `actions` (N, T) -> (N, 2), in metres."""
-    actions = np.asarray(actions)
-    schedule = np.asarray(STEP_SCHEDULE)[: actions.shape[-1]]
-    return (DIRECTIONS[actions] * schedule[None]).sum(axis=1)
-
-
-def observation_space(obs_mode: str) -> spaces.Space:
-    """The observation space of an observation mode ("object" or "rgb")."""
-    step = spaces.Box(0.0, 1.0, shape=(EPISODE_STEPS + 1,), dtype=np.float32)
-    if obs_mode == "object":
-        low = np.zeros(OBJECT_FEATURES, dtype=np.float32)
-        low[10 : 10 + OFFSET_FEATURES] = -1.0
-        return spaces.Box(low, np.ones(OBJECT_FEATURES, dtype=np.float32), dtype=np.float32)
-    if obs_mode == "rgb":
-        image = spaces.Box(0, 255, shape=(OBS_IMAGE_SIZE, OBS_IMAGE_SIZE, 3), dtype=np.uint8)
-        return spaces.Dict({"rgb": image, "step": step})
-    raise ValueError(f"obs_mode must be 'object' or 'rgb', got {obs_mode!r}")
-
-
-def offset_features(subject: np.ndarray, container: np.ndarray, camera) -> np.ndarray:
-    """The container-minus-subject offset on the table (x, y), coarse (/ `OFFSET_COARSE`) and fine (/ `OFFSET_FINE`).
-
-    Read from the two box features and the camera's calibration: the subject's box centre is cast onto
-    the plane of the hold height (the robot knows where it holds); the container's footprint centre is
-    estimated from its box without knowing its height (`container_footprint_centre`). In the image the
-    held subject is seen ~20 cm above the container, a parallax of ~0.2 of the image that changes across
-    the workspace, so the raw box centres hide the centimetre offsets the last moves need. Zeros unless
-    both boxes are visible; fine offsets clipped to +-1.
-    """
-    if not (subject[4] and container[4]):
-        return np.zeros(4, dtype=np.float32)
-    size = np.array([camera.width, camera.height])
-    held = _plane_point(camera, subject[:2] * size, HOLD_HEIGHT)[:2]
-    target = container_footprint_centre(container, camera)
-    offset = target - held
-    return np.concatenate([offset / OFFSET_COARSE, np.clip(offset / OFFSET_FINE, -1.0, 1.0)]).astype(np.float32)
-
-
-def container_footprint_centre(container: np.ndarray, camera) -> np.ndarray:
-    """Where on the table (x, y) the centre of a container standing on it is, from its box features alone.
-
-    The box's bottom edge is the container's nearest point on the table (the camera looks down at it),
-    so casting the bottom-centre pixel onto z = 0 gives a point of its footprint's near side, wherever
-    its walls end; the footprint centre lies half its extent farther along the horizontal viewing
-    direction, with the extent read from the box's width cast at the same row (square and round
-    footprints extend as far in depth as across, at any yaw). No height is assumed: casting the box
-    centre onto one fixed plane at 1.8 cm (the previous feature) was off by ~1 cm for a
-    container taller than the training ones (the 5 cm basket; 0.5 cm for the 2.5 cm bowl).
-    """
-    size = np.array([camera.width, camera.height])
-    (cx, cy), (w, h) = container[:2] * size, container[2:4] * size
-    bottom = cy + h / 2
-    near = _plane_point(camera, (cx, bottom), 0.0)[:2]
-    left, right = (_plane_point(camera, (cx + side * w / 2, bottom), 0.0)[:2] for side in (-1, 1))
-    view = near - np.asarray(camera.eye, float)[:2]
-    return near + view / np.linalg.norm(view) * np.linalg.norm(right - left) / 2
-
-
-def _plane_point(camera, pixel, height: float) -> np.ndarray:
-    origin, direction = camera.pixel_to_ray(pixel)
-    return origin + direction * ((height - origin[2]) / direction[2])
-
-
-def project_box(camera, corners: np.ndarray) -> tuple[float, float, float, float] | None:
-    """The pixel box (x1, y1, x2, y2) of world points (N, 3) seen by `camera`, clipped; None if outside."""
-    pixels = camera.world_to_pixel(corners)
-    x1, y1 = np.clip(pixels.min(axis=0), 0.0, (camera.width, camera.height))
-    x2, y2 = np.clip(pixels.max(axis=0), 0.0, (camera.width, camera.height))
-    if x2 - x1 <= 0.0 or y2 - y1 <= 0.0:
-        return None
-    return float(x1), float(y1), float(x2), float(y2)
-
-
-def box_features(box: tuple[float, float, float, float] | None, image_size: tuple[int, int]) -> np.ndarray:
-    """(centre x, centre y, width, height) / image size and a visible flag; zeros when not visible."""
-    if box is None:
-        return np.zeros(5, dtype=np.float32)
-    width, height = image_size
-    x1, y1, x2, y2 = box
-    return np.array([(x1 + x2) / 2 / width, (y1 + y2) / 2 / height, (x2 - x1) / width, (y2 - y1) / height, 1.0],
-                    dtype=np.float32)
+#: Physics steps between two "drop" events of `PlaceObjectEnv.frame_hook` (the settle check interval).
+DROP_EVENT_STEPS = 12
 
 
 class PlaceObjectEnv(gym.Env):
-    """Put the held subject inside the container (see the module docstring).
+    """Place the held subject (see the module docstring).
 
     Args:
         obs_mode: "object" (object-factorized state) or "rgb" (72 x 72 image).
         split: "seen" or "unseen" assets.
         reward: "oracle" (R_gt), "learned" (R_d; needs a reward detector) or a `RewardProvider`.
         shaped: add the distance shaping to the binary reward (False: the binary-only ablation).
-        task: a fixed task (subject, container, colours); drawn from `split` per episode if None.
+        task: a fixed task (subject, relation, reference, colours); drawn from `split` per episode if None.
         scorer: the reward detector for ``reward="learned"``; `RewardDetector.load()` if None.
         synthesis_samples: placements analysis-by-synthesis samples per episode (learned reward).
         render_mode: None or "rgb_array" (the workspace camera at 256 x 256, for videos).
         box_source: "projected" (3D bounding boxes projected, no render) or "render" (segmentation boxes)
             for the object observation.
         shaping_scale: return per metre gained towards the goal; the provider's (R_gt 20, R_d 5) if None.
+        relations: None for the "in" task (``PlaceObject-v0``); else the relations episodes are drawn
+            from (``PlaceRelation-v0``: all six), the relation one-hot added to the observation.
+        relation_weights: sampling weights of `relations` (None: uniform).
+
+    Attributes:
+        frame_hook: None, or a function the env calls with an event name, for recorders (videos):
+            "reset" (layout built, subject held), "before_move" and "after_move" around each move,
+            "drop" every `DROP_EVENT_STEPS` physics steps while the released subject settles, "end".
+            Rendering inside it does not change the physics.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
@@ -294,32 +147,49 @@ class PlaceObjectEnv(gym.Env):
         render_mode: str | None = None,
         box_source: str = "projected",
         shaping_scale: float | None = None,
+        relations: tuple[str, ...] | None = None,
+        relation_weights: tuple[float, ...] | None = None,
     ) -> None:
         from narrated.policy.rewards import make_reward
         from narrated.sim import TabletopScene
 
-        self.observation_space = observation_space(obs_mode)
+        self.relations = _check_relations(relations, relation_weights)
+        self.relation_weights = None if relation_weights is None else tuple(float(w) for w in relation_weights)
+        self.goal_features = 0 if self.relations is None else len(RELATIONS)
+        self.observation_space = observation_space(obs_mode, self.goal_features)
         self.action_space = spaces.Discrete(len(ACTIONS))
         if split not in SUBJECTS:
             raise ValueError(f"split must be 'seen' or 'unseen', got {split!r}")
         if box_source not in BOX_SOURCES:
             raise ValueError(f"box_source must be one of {BOX_SOURCES}, got {box_source!r}")
+        if task is not None and self.relations is None and task.relation != "in":
+            raise ValueError(f"PlaceObject-v0 places objects in containers; for {task.relation!r} pass relations=")
         self.obs_mode, self.split, self.task, self.shaped = obs_mode, split, task, shaped
         self.box_source = box_source
-        self._local_corners: dict[int, np.ndarray] = {}
         self.render_mode = render_mode
+        self.frame_hook: Callable[[str], None] | None = None
         self.reward_provider = make_reward(reward, scorer=scorer, samples=synthesis_samples)
         self.shaping_scale = self.reward_provider.shaping_scale if shaping_scale is None else shaping_scale
         self.scene = TabletopScene(image_size=(BOX_RENDER_SIZE, BOX_RENDER_SIZE))
         self._box_camera = workspace_camera(BOX_RENDER_SIZE, BOX_RENDER_SIZE)
         self._rgb_camera = observation_camera(RGB_RENDER_SIZE, RGB_RENDER_SIZE)  # area-averaged to 72 x 72
         self._bodies: dict[str, int] = {}
+        self._local_corners: dict[int, np.ndarray] = {}
         self.episode: Episode | None = None
         self.subject: int | None = None
-        self.container: int | None = None
+        self.reference: int | None = None
         self.goal_position: np.ndarray | None = None
         self._t = 0
-        self._last_view = None
+
+    @property
+    def container(self) -> int | None:
+        """The reference body (the "in" task's container)."""
+        return self.reference
+
+    @property
+    def step_index(self) -> int:
+        """Moves made so far in this episode (0 ... `EPISODE_STEPS`)."""
+        return self._t
 
     # --------------------------------------------------------------------------------------- gym API
 
@@ -327,12 +197,17 @@ class PlaceObjectEnv(gym.Env):
         """Start an episode: `seed` is its episode seed; without one, draw a training seed from `np_random`."""
         super().reset(seed=seed)
         episode_seed = seed if seed is not None else int(self.np_random.integers(0, TEST_SEED_START))
-        self.episode = sample_episode(episode_seed, self.split, self.task)
+        if self.relations is None:
+            self.episode = sample_episode(episode_seed, self.split, self.task)
+        else:
+            self.episode = sample_relation_episode(episode_seed, self.split, self.relations, self.relation_weights,
+                                                   self.task)
         self._layout(self.episode)
-        self.goal_position = self.reward_provider.goal(self.scene, self.episode, self.subject, self.container)
+        self.goal_position = self.reward_provider.goal(self.scene, self.episode, self.subject, self.reference)
         self._hold()
         self._t = 0
         self._distance = self._goal_distance()
+        self._emit("reset")
         return self._get_obs(), self._get_info()
 
     def step(self, action):
@@ -340,13 +215,17 @@ class PlaceObjectEnv(gym.Env):
             raise RuntimeError("call reset() before step()")
         if self._t >= EPISODE_STEPS:
             raise RuntimeError("the episode has terminated; call reset()")
+        if not self.action_space.contains(action):
+            raise ValueError(f"invalid action {action!r}: actions are 0-{len(ACTIONS) - 1} ({', '.join(ACTIONS)})")
+        self._emit("before_move")
         self.move(int(action))
         self._t += 1
+        self._emit("after_move")
         terminated = self._t == EPISODE_STEPS
         binary = 0.0
         if terminated:
             self.drop()
-            success = self.reward_provider.success(self.scene, self.episode, self.subject, self.container)
+            success = self.reward_provider.success(self.scene, self.episode, self.subject, self.reference)
             binary = float(success)
             self._reward_success = success
         distance = self._goal_distance()
@@ -354,7 +233,10 @@ class PlaceObjectEnv(gym.Env):
         if self.shaped:
             reward += self.shaping_scale * (self._distance - distance)
         self._distance = distance
-        return self._get_obs(), float(reward), terminated, False, self._get_info()
+        observation, info = self._get_obs(), self._get_info()
+        if terminated:
+            self._emit("end")
+        return observation, float(reward), terminated, False, info
 
     def render(self):
         if self.render_mode != "rgb_array":
@@ -368,78 +250,83 @@ class PlaceObjectEnv(gym.Env):
 
     # --------------------------------------------------------------------------------------- dynamics
 
+    def gripper_target_after(self, action: int) -> np.ndarray:
+        """Where the gripper goes if `action` is the next move (world, m)."""
+        step = np.asarray(STEP_SCHEDULE[self._t]) * DIRECTIONS[int(action)]
+        return self._gripper_target + np.array([step[0], step[1], 0.0])
+
     def move(self, action: int) -> None:
         """Move the gripper (and the held subject) by step `self._t`'s distance in `action`'s direction."""
-        step = np.asarray(STEP_SCHEDULE[self._t]) * DIRECTIONS[action]
-        target = self._gripper_target + np.array([step[0], step[1], 0.0])
-        self._gripper_target = target
-        self.scene.move_gripper(target, iterations=2)
+        self._gripper_target = self.gripper_target_after(action)
+        self.scene.move_gripper(self._gripper_target, iterations=2)
 
     def drop(self) -> None:
         """Open the gripper, let the subject fall and settle (the scene keeps the arm where it released)."""
         self.scene.release()
-        self.scene.settle(max_steps=360)
+        if self.frame_hook is None:
+            self.scene.settle(max_steps=360)
+        else:
+            self.scene.settle(max_steps=360, check_every=DROP_EVENT_STEPS, on_check=lambda: self._emit("drop"))
 
     def is_success(self) -> bool:
-        """The ground-truth rule: is the subject in the container?"""
-        return "in" in self.scene.relations(self.subject, self.container)
+        """The ground-truth rule: does the episode's relation hold between subject and reference?"""
+        return self.episode.task.relation in self.scene.relations(self.subject, self.reference)
+
+    def try_sequence(self, actions) -> bool:
+        """Whether the moves `actions` (the rest of the episode) would end in success by the rule: a what-if.
+
+        The moves and the drop run inside the scene's `snapshot`, so the episode is left as it was.
+        """
+        saved_t, saved_target = self._t, self._gripper_target.copy()
+        try:
+            with self.scene.snapshot():
+                for action in actions:
+                    self.move(int(action))
+                    self._t += 1
+                self.drop()
+                return self.is_success()
+        finally:
+            self._t, self._gripper_target = saved_t, saved_target
 
     # --------------------------------------------------------------------------------------- helpers
 
-    def _body(self, name: str, color: str | None) -> int:
-        # Each asset is loaded once per env; bodies not in the episode wait far below the table.
-        from narrated.sim.assets import COLORS, asset
-        from narrated.sim.scene import SceneObject
+    def _emit(self, event: str) -> None:
+        if self.frame_hook is not None:
+            self.frame_hook(event)
 
+    def _body(self, name: str, color: str | None) -> int:
+        # Each asset is loaded once per env; bodies not in the episode wait far away (see `_park`).
         scene = self.scene
         if name not in self._bodies:
-            self._bodies[name] = scene.add_object(name, (0.0, 0.0, -5.0 - len(self._bodies)))
+            handle = scene.add_object(name, (0.0, 0.0, -5.0 - len(self._bodies)))
+            self._bodies[name] = handle
             # the 3D bounding box in the body frame (loaded upright, yaw 0), for projected boxes
-            handle = self._bodies[name]
-            low, high = (np.asarray(v) for v in scene._p.getAABB(handle, physicsClientId=scene.client))
-            base = np.asarray(scene._p.getBasePositionAndOrientation(handle, physicsClientId=scene.client)[0])
-            bounds = (low, high)
-            self._local_corners[handle] = np.array(
-                [[bounds[i][0], bounds[j][1], bounds[k][2]] for i in (0, 1) for j in (0, 1) for k in (0, 1)]
-            ) - base
+            self._local_corners[handle] = scene.local_box_corners(handle)
         handle = self._bodies[name]
-        color = color or asset(name).default_color
-        p = scene._p
-        for link in range(-1, p.getNumJoints(handle, physicsClientId=scene.client)):
-            p.changeVisualShape(handle, link, rgbaColor=COLORS[color], physicsClientId=scene.client)
-        scene.objects[handle] = SceneObject(handle, asset(name), color)  # the label renders report
+        scene.set_color(handle, color)  # also the label renders report
         return handle
 
     def _park(self) -> None:
-        p, cid = self.scene._p, self.scene.client
         for index, handle in enumerate(self._bodies.values()):
             # static far away: parked bodies neither fall nor show up in renders
             self.scene.place(handle, (5.0 + index, 5.0, 0.5))
-            p.changeDynamics(handle, -1, mass=0.0, physicsClientId=cid)
+            self.scene.set_static(handle)
 
     def _layout(self, episode: Episode) -> None:
-        from narrated.sim.assets import asset
-
         self.scene.release()
         self._park()
         task = episode.task
-        self.container = self._body(task.container, task.container_color)
+        self.reference = self._body(task.reference, task.reference_color)
         self.subject = self._body(task.subject, task.subject_color)
-        p, cid = self.scene._p, self.scene.client
-        p.changeDynamics(self.subject, -1, mass=asset(task.subject).mass, physicsClientId=cid)
-        self.scene.place(self.container, episode.container_xy, episode.container_yaw)
+        self.scene.set_static(self.subject, static=False)
+        self.scene.place(self.reference, episode.reference_xy, episode.reference_yaw)
 
     def _hold(self) -> None:
-        from narrated.sim.scene import ARM_JOINTS
-
         scene = self.scene
         scene.place(self.subject, (REGION_CENTRE[0], REGION_CENTRE[1], HOLD_HEIGHT), 0.0)
-        low, high = scene._p.getAABB(self.subject, physicsClientId=scene.client)
-        top = float(high[2])
+        top = float(scene.aabb(self.subject)[1][2])
         self._gripper_target = np.array([REGION_CENTRE[0], REGION_CENTRE[1], top])
-        # IK starts from the current joints: start every episode from the same ones, for determinism
-        for joint in ARM_JOINTS:
-            scene._p.resetJointState(scene.robot, joint, 0.0, physicsClientId=scene.client)
+        scene.reset_arm()  # IK starts from the current joints: the same ones every episode, for determinism
         scene.move_gripper(self._gripper_target, iterations=3)
         scene.grasp(self.subject)
 
@@ -454,30 +341,36 @@ class PlaceObjectEnv(gym.Env):
         one_hot[self._t] = 1.0
         return one_hot
 
+    def _goal_features(self) -> list[np.ndarray]:
+        return [] if self.relations is None else [relation_one_hot(self.episode.task.relation)]
+
     def _get_obs(self):
         if self.obs_mode == "rgb":
             view = self.scene.render(segmentation=False, camera=self._rgb_camera)
-            return {"rgb": area_average(view.rgb, RGB_SUPERSAMPLE), "step": self._step_one_hot()}
+            observation = {"rgb": area_average(view.rgb, RGB_SUPERSAMPLE), "step": self._step_one_hot()}
+            if self.relations is not None:
+                observation["goal"] = self._goal_features()[0]
+            return observation
         size = (BOX_RENDER_SIZE, BOX_RENDER_SIZE)
         if self.box_source == "render":
             boxes = self.scene.render(segmentation=True, camera=self._box_camera).boxes
-            features = [box_features(boxes.get(h), size) for h in (self.subject, self.container)]
+            features = [box_features(boxes.get(h), size) for h in (self.subject, self.reference)]
         else:
-            features = [box_features(self.projected_box(h), size) for h in (self.subject, self.container)]
+            features = [box_features(self.projected_box(h), size) for h in (self.subject, self.reference)]
         offset = offset_features(*features, self._box_camera)
-        return np.concatenate([*features, offset, self._step_one_hot()]).astype(np.float32)
+        return np.concatenate([*features, offset, self._step_one_hot(), *self._goal_features()]).astype(np.float32)
 
     def projected_box(self, handle: int) -> tuple[float, float, float, float] | None:
         """A body's 3D bounding box, posed as the body is now, projected into the workspace camera's image."""
-        p, cid = self.scene._p, self.scene.client
-        position, orientation = p.getBasePositionAndOrientation(handle, physicsClientId=cid)
-        rotation = np.asarray(p.getMatrixFromQuaternion(orientation)).reshape(3, 3)
+        position, orientation = self.scene.pose(handle)
+        rotation = self.scene.rotation_matrix(orientation)
         return project_box(self._box_camera, self._local_corners[handle] @ rotation.T + np.asarray(position))
 
     def _get_info(self) -> dict:
         info = {
             "episode_seed": self.episode.seed,
             "sentence": self.episode.task.sentence,
+            "relation": self.episode.task.relation,
             "step": self._t,
             "goal_position": self.goal_position.copy(),
         }
@@ -485,3 +378,17 @@ class PlaceObjectEnv(gym.Env):
             info["is_success"] = self.is_success()
             info["reward_success"] = bool(self._reward_success)
         return info
+
+
+def _check_relations(relations, weights) -> tuple[str, ...] | None:
+    if relations is None:
+        if weights is not None:
+            raise ValueError("relation_weights needs relations=")
+        return None
+    relations = tuple(relations)
+    unknown = [r for r in relations if r not in RELATIONS]
+    if not relations or unknown:
+        raise ValueError(f"relations must be a non-empty subset of {', '.join(RELATIONS)}; got {relations!r}")
+    if weights is not None and (len(weights) != len(relations) or min(weights) < 0 or sum(weights) <= 0):
+        raise ValueError(f"relation_weights must be {len(relations)} non-negative numbers, not all 0; got {weights!r}")
+    return relations

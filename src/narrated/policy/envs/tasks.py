@@ -1,0 +1,248 @@
+"""What the pick-and-place envs ask for: tasks, episode layouts and the step schedule.
+
+Two task families share one arm, one step schedule and one seed convention:
+
+* ``"in"`` only (`sample_episode`, ``narrated/PlaceObject-v0``, the paper's task): a subject of
+  `SUBJECTS` into a container of `CONTAINERS`, the container anywhere in the `REGION_SIZE` region.
+* all six relations (`sample_relation_episode`, ``narrated/PlaceRelation-v0``): a relation drawn from
+  `relations` (weights allowed), then a subject and a reference from `RELATION_ASSETS`:
+
+  =============  ==================================  ======================================================
+  relation       references (seen / unseen)          subjects (seen / unseen)
+  =============  ==================================  ======================================================
+  in             box, bowl / basket                  the ``in`` subjects (they fit the ~5 cm containers)
+  on             book / board (flat tops)            those that come to rest on a flat top when dropped
+  behind, in     any other object or container:      the ``in`` subjects
+  front of,      box, bowl, tray, book, cube, mug,
+  left of,       lego / basket, board, can, domino,
+  right of       teddy, jenga
+  =============  ==================================  ======================================================
+
+  A directional layout is kept only if the goal is reachable (`reachable`): some release points of
+  the step schedule satisfy the relation with `REACH_MARGIN` to spare and the goal point is inside
+  the reward detector's view; otherwise the reference is drawn again (still a pure function of the
+  seed). Containers and supports are placed anywhere in the region, as in the "in" task.
+
+Training draws episode seeds below `TEST_SEED_START`, evaluation uses seeds from it upward.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from narrated.goals import RELATIONS
+
+EPISODE_STEPS = 5
+HOLD_HEIGHT = 0.20
+REGION_CENTRE = (0.0, 0.0)
+REGION_SIZE = (0.15, 0.40)
+#: (forward/backward, left/right) move of each step, metres (see `narrated.policy.envs.place`).
+STEP_SCHEDULE: tuple[tuple[float, float], ...] = (
+    (0.063, 0.145),
+    (0.046, 0.099),
+    (0.031, 0.055),
+    (0.011, 0.033),
+    (0.006, 0.019),
+)
+ACTIONS = ("forward", "backward", "left", "right")
+#: Unit direction (x, y) of each action.
+DIRECTIONS = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+SUBJECTS = {"seen": ("cube", "ball", "orange", "lego", "mug", "duck"), "unseen": ("can", "domino", "teddy")}
+CONTAINERS = {"seen": ("box", "bowl"), "unseen": ("basket",)}
+TEST_SEED_START = 1_000_000_000
+SPLITS = ("seen", "unseen")
+
+DIRECTIONAL_REFERENCES = {
+    "seen": ("box", "bowl", "tray", "book", "cube", "mug", "lego"),
+    "unseen": ("basket", "board", "can", "domino", "teddy", "jenga"),
+}
+#: (references, subjects) per relation and split; see the module docstring.
+RELATION_ASSETS: dict[str, dict[str, tuple[tuple[str, ...], tuple[str, ...]]]] = {
+    "in": {split: (CONTAINERS[split], SUBJECTS[split]) for split in SPLITS},
+    "on": {"seen": (("book",), ("cube", "lego", "mug", "duck")), "unseen": (("board",), ("can", "teddy"))},
+    **{relation: {split: (DIRECTIONAL_REFERENCES[split], SUBJECTS[split]) for split in SPLITS}
+       for relation in RELATIONS[2:]},
+}
+#: What a sentence says for each relation ("put the duck <phrase> the red box").
+RELATION_PHRASES = {"in": "inside", "on": "on top of", "behind": "behind", "in front of": "in front of",
+                    "left of": "to the left of", "right of": "to the right of"}
+#: A directional goal must leave this much (m) beyond the relation rule's margins at some release point.
+REACH_MARGIN = 0.02
+#: Distance (m) the directional goal point keeps between the two objects' facing sides, beyond touching.
+DIRECTIONAL_GAP = 0.03
+#: Least distance (m) between the centres of the goal point and the reference, directional relations.
+DIRECTIONAL_MIN = 0.09
+
+
+@dataclass(frozen=True)
+class Task:
+    """What to put where, without the layout: the instruction's nouns resolved to catalogue assets.
+
+    Attributes:
+        subject: catalogue name of the object to place.
+        reference: catalogue name of the object it is placed relative to (a container for "in").
+        reference_color: colour of the reference (named in the sentence).
+        subject_color: colour of the subject (None: the asset's default).
+        relation: one of `narrated.goals.RELATIONS`.
+    """
+
+    subject: str
+    reference: str
+    reference_color: str
+    subject_color: str | None = None
+    relation: str = "in"
+
+    def __post_init__(self) -> None:
+        if self.relation not in RELATIONS:
+            raise ValueError(f"unsupported relation {self.relation!r}; supported: {', '.join(RELATIONS)}")
+
+    @property
+    def container(self) -> str:
+        """The reference (the name of the "in" task, where it is always a container)."""
+        return self.reference
+
+    @property
+    def container_color(self) -> str:
+        return self.reference_color
+
+    @property
+    def goal(self):
+        from narrated.goals import Goal
+
+        return Goal(self.subject, self.relation, f"{self.reference_color} {self.reference}")
+
+    @property
+    def sentence(self) -> str:
+        return f"put the {self.subject} {RELATION_PHRASES[self.relation]} the {self.reference_color} {self.reference}"
+
+
+@dataclass(frozen=True)
+class Episode:
+    """One episode's layout, a pure function of its seed.
+
+    Attributes:
+        seed: the episode seed.
+        task: subject, relation, reference and colours.
+        reference_xy: the reference's AABB centre on the table (m).
+        reference_yaw: the reference's yaw (rad).
+    """
+
+    seed: int
+    task: Task
+    reference_xy: tuple[float, float]
+    reference_yaw: float
+
+    @property
+    def container_xy(self) -> tuple[float, float]:
+        return self.reference_xy
+
+    @property
+    def container_yaw(self) -> float:
+        return self.reference_yaw
+
+
+def _check_split(split: str) -> None:
+    if split not in SPLITS:
+        raise ValueError(f"split must be 'seen' or 'unseen', got {split!r}")
+
+
+def _region_pose(rng: np.random.Generator) -> tuple[tuple[float, float], float]:
+    offset = (rng.uniform(-0.5, 0.5, size=2) * np.asarray(REGION_SIZE)).tolist()
+    yaw = float(rng.uniform(0.0, 2 * np.pi))
+    return (REGION_CENTRE[0] + offset[0], REGION_CENTRE[1] + offset[1]), yaw
+
+
+def sample_episode(seed: int, split: str = "seen", task: Task | None = None) -> Episode:
+    """The "in" task's episode of a seed: the task (unless given) from `split`'s assets, then the container's pose."""
+    from narrated.sim.assets import COLORS
+
+    _check_split(split)
+    rng = np.random.default_rng(seed)
+    drawn = Task(
+        subject=str(rng.choice(SUBJECTS[split])),
+        reference=str(rng.choice(CONTAINERS[split])),
+        reference_color=str(rng.choice(sorted(COLORS))),
+    )
+    xy, yaw = _region_pose(rng)
+    return Episode(seed, task or drawn, xy, yaw)
+
+
+def sample_task(rng: np.random.Generator, split: str, relations: tuple[str, ...],
+                weights: tuple[float, ...] | None = None) -> Task:
+    """A task of the six-relation family: a relation (by `weights`), then its reference, subject and colours."""
+    from narrated.sim.assets import COLORS
+
+    probabilities = None if weights is None else np.asarray(weights, float) / np.sum(weights)
+    relation = str(relations[int(rng.choice(len(relations), p=probabilities))])
+    references, subjects = RELATION_ASSETS[relation][split]
+    reference = str(rng.choice(references))
+    subject = str(rng.choice([s for s in subjects if s != reference]))
+    return Task(subject, reference, str(rng.choice(sorted(COLORS))), relation=relation)
+
+
+def sample_relation_episode(seed: int, split: str = "seen", relations: tuple[str, ...] = RELATIONS,
+                            weights: tuple[float, ...] | None = None, task: Task | None = None) -> Episode:
+    """The six-relation family's episode of a seed (see the module docstring); `task` fixes the task."""
+    _check_split(split)
+    rng = np.random.default_rng([seed, 6])
+    task = task or sample_task(rng, split, relations, weights)
+    for _ in range(200):
+        xy, yaw = _region_pose(rng)
+        if task.relation in ("in", "on") or reachable(task, xy):
+            return Episode(seed, task, xy, yaw)
+    raise RuntimeError(f"no reachable layout for {task.sentence!r} (episode {seed})")
+
+
+def release_offsets(actions: np.ndarray) -> np.ndarray:
+    """Gripper displacement (x, y) after each action sequence of `actions` (N, T) -> (N, 2), in metres."""
+    actions = np.asarray(actions)
+    schedule = np.asarray(STEP_SCHEDULE)[: actions.shape[-1]]
+    return (DIRECTIONS[actions] * schedule[None]).sum(axis=1)
+
+
+def all_release_points() -> np.ndarray:
+    """The (4^T, 2) table positions where the subject can be released, from the region centre."""
+    import itertools
+
+    sequences = np.array(list(itertools.product(range(len(ACTIONS)), repeat=EPISODE_STEPS)))
+    return np.asarray(REGION_CENTRE) + release_offsets(sequences)
+
+
+def relation_axis(relation: str) -> np.ndarray:
+    """The unit table direction (x, y) of a directional relation, as the default camera sees it."""
+    from narrated.sim.camera import Camera
+
+    camera = Camera()
+    right, forward = camera.right[:2], camera.forward[:2]
+    return {"left of": -right, "right of": right, "behind": forward, "in front of": -forward}[relation]
+
+
+def directional_goal_xy(relation: str, reference_xy, reference_half: float, subject_half: float) -> np.ndarray:
+    """The directional goal point: along the relation's axis, the two objects `DIRECTIONAL_GAP` apart."""
+    distance = max(DIRECTIONAL_MIN, reference_half + subject_half + DIRECTIONAL_GAP)
+    return np.asarray(reference_xy, float) + relation_axis(relation) * distance
+
+
+def reachable(task: Task, reference_xy, points: np.ndarray | None = None) -> bool:
+    """Whether a directional task's goal can be reached from `reference_xy` (see the module docstring)."""
+    from narrated.sim.relations import AXIS_RATIO, MARGIN
+
+    points = all_release_points() if points is None else points
+    axis = relation_axis(task.relation)
+    across = np.array([-axis[1], axis[0]])
+    offsets = points - np.asarray(reference_xy)
+    along, side = offsets @ axis, np.abs(offsets @ across)
+    ok = (along > MARGIN + REACH_MARGIN + DIRECTIONAL_MIN / 2) & (along * AXIS_RATIO > side + REACH_MARGIN)
+    goal = directional_goal_xy(task.relation, reference_xy, 0.06, 0.03)  # the farthest goal (largest objects)
+    near_goal = np.linalg.norm(points - goal, axis=1).min() < 0.02
+    return bool(ok.sum() >= 8 and near_goal and _in_detector_view(goal))
+
+
+def _in_detector_view(xy, margin: int = 4) -> bool:
+    from narrated.sim.camera import Camera
+
+    camera = Camera(64, 64)
+    pixel = camera.world_to_pixel(np.array([[xy[0], xy[1], 0.03]]))[0]
+    return bool(margin <= pixel[0] <= 64 - margin and margin <= pixel[1] <= 64 - margin)
