@@ -31,6 +31,7 @@ import tyro
 from narrated.demos.asr import DEFAULT_PROMPT
 from narrated.demos.format import Cue, DatasetError
 from narrated.demos.transcripts import DEFAULT_PAUSE
+from narrated.errors import plain_name
 
 
 class IngestError(DatasetError):
@@ -114,7 +115,7 @@ def ingest(config: Config) -> dict[str, Any]:
     _check_out(out, config.overwrite)
     info = probe_video(video)
     cues = narration_cues(config, video, info)
-    vid = config.video_id or re.sub(r"[^A-Za-z0-9_.-]+", "_", video.stem)
+    vid = plain_name(config.video_id or re.sub(r"[^A-Za-z0-9_.-]+", "_", video.stem), "--video-id")
     out.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.ingest-", dir=out.parent))
     try:

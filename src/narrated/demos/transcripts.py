@@ -15,6 +15,7 @@ Every reader ends with `validate_cues`, whose errors are one line that says what
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 from dataclasses import dataclass
@@ -134,6 +135,10 @@ def parse_word_json(text: str, source: str = "transcript", pause: float = DEFAUL
         )
     if any(isinstance(s, dict) and s.get("words") for s in segments):
         words = [_word(w, source, n) for n, s in enumerate(segments, 1) for w in (s.get("words") or [])]
+        for previous, word in zip(words, words[1:], strict=False):
+            if word.start < previous.start:
+                raise TranscriptError(f"{source}: the word {word.text.strip()!r} at {word.start:g} s comes after "
+                                      f"{previous.text.strip()!r} at {previous.start:g} s; list words in time order")
         return cues_from_words(words, pause=pause)
     return [_segment_cue(s, source, n) for n, s in enumerate(segments, start=1)]
 
@@ -142,6 +147,8 @@ def _number(item: dict, key: str, source: str, what: str) -> float:
     value = item.get(key)
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise TranscriptError(f"{source}: {what} has no numeric {key!r}; every word and segment needs start and end")
+    if not math.isfinite(value) or value < 0:
+        raise TranscriptError(f"{source}: {what} has {key} {value!r}; times must be finite and at least 0 s")
     return float(value)
 
 
@@ -149,9 +156,11 @@ def _word(item, source: str, segment_number: int) -> Word:
     what = f"a word of segment {segment_number}"
     if not isinstance(item, dict) or not isinstance(item.get("word", item.get("text")), str):
         raise TranscriptError(f"{source}: {what} is not an object with a 'word' string")
-    return Word(
-        _number(item, "start", source, what), _number(item, "end", source, what), item.get("word", item.get("text"))
-    )
+    start, end = _number(item, "start", source, what), _number(item, "end", source, what)
+    if end < start:
+        raise TranscriptError(f"{source}: {what} {item.get('word', item.get('text'))!r} ends ({end:g} s) before it "
+                              f"starts ({start:g} s); fix its times")
+    return Word(start, end, item.get("word", item.get("text")))
 
 
 def _segment_cue(item, source: str, number: int) -> Cue:
