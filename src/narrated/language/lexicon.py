@@ -14,7 +14,13 @@ def _words(text: str) -> frozenset[str]:
 
 
 def _inflect(base: str, *irregular: str) -> set[str]:
-    """Base, -s, -ing and -ed forms of a regular verb, plus the irregular forms given."""
+    """Base, -s, -ing and -ed forms of a regular verb, plus the irregular forms given.
+
+    A base written with a trailing ``!`` ("be!") is fully irregular: only the forms given are added
+    (a regular -ed of "be" would make "bed" a verb).
+    """
+    if base.endswith("!"):
+        return {base[:-1], *irregular}
     forms = {base, *irregular}
     if base.endswith(("s", "sh", "ch", "x", "z", "o")):
         forms.add(base + "es")
@@ -40,11 +46,14 @@ put; place; set; move; drop; lay laid; stack; slide slid; push; bring brought; t
 position; insert; stick stuck; pop; toss; throw threw thrown; drag; shift; transfer transferring transferred;
 lift; pick; grab; nudge; lower; rest; lie lay lain; sit sat sitting; stand stood; go went gone; land; end;
 belong; stay; get got gotten getting; make made; want; need; like; try tried; let; see saw seen; watch; look;
-keep kept; do did done does; arrange; locate; settle; deposit; park; tuck; shove; plop; dump; stash; return;
-relocate; reposition; fit; finish; leave; hold held; be being been; have has had having; show; start;
+keep kept; do did done does doing; arrange; locate; settle; deposit; park; tuck; shove; plop; dump; stash; return;
+relocate; reposition; fit; finish; leave; hold held; be! being been; have has had having; show; start;
 begin began; continue; come came; turn; sort; hide hid hidden; fill; roll; fall fell fallen; tip; bounce;
 give gave given; hand; load; store; fetch; swing swung; rotate; flip; balance; perch; wedge; squeeze; hang hung;
-sink sank sunk; float; glide; tilt; scoot; wiggle; rearrange; pack; unpack; remove; lean; hover; say said; think
+sink sank sunk; float; glide; tilt; scoot; wiggle; rearrange; pack; unpack; remove; lean; hover; say said; think;
+walk; open; close; rinse; wash; clean; wipe; slice; cut; chop; cook; heat; cool; chill; grasp; find found; pull;
+chuck; knock; pour; empty; stir; reach; approach; head; step; face; proceed; press; release; collect; gather;
+clear; tidy; organize; organise; spin; seize; retrieve; hop; wander; follow; use; help; thank; mind; ensure; check
 """
 _VERB_BASES = [entry.split() for entry in _VERB_TABLE.replace("\n", " ").split(";") if entry.strip()]
 
@@ -76,7 +85,7 @@ ADVERBS: frozenset[str] = _words(
     "gently carefully slowly quickly simply really actually basically sure not already still once all way "
     "exactly directly neatly softly lightly right to up down away back about but or nor if when while after "
     "before until as since because how from with at by for off through across along of wait hey good great "
-    "nice perfect there here too today quick like no"
+    "nice perfect there here too today quick like no hi hello thanks"
 )
 
 #: Nouns that are not scene objects; a noun phrase ending in one is never a subject or object
@@ -88,3 +97,50 @@ ABSTRACT_NOUNS: frozenset[str] = _words(
 
 #: Every closed-class word.
 CLOSED: frozenset[str] = VERBS | MODALS | DETERMINERS | PRONOUNS | ADVERBS
+
+#: Determiners after which a verb's base form is a noun or adjective ("the sink", "a slice", "the clean
+#: plate"); "this", "that", "these", "those" and "her" are left out ("these go in the box").
+NOUN_DETERMINERS: frozenset[str] = _words("the a an my your our his their its another each every some any")
+
+#: Verbs that are also household nouns; inside a noun phrase they are nouns ("the toilet paper roll",
+#: "the toy sink", "the tv stand").
+NOUN_VERBS: frozenset[str] = _words(
+    "sink roll stand watch hand end set stack rest slide pack lift store drop tip head face cut hold"
+)
+
+#: Words that name a place in the scene on their own ("on the left") and modify a noun before one ("on
+#: the left plate", "the back burner", "the top drawer").
+POSITION_WORDS: frozenset[str] = _words(
+    "left right back front top bottom middle upper lower rear far inner outer center centre"
+)
+
+#: Number words before a noun ("two pencils", "2 slices of tomato").
+NUMBERS: frozenset[str] = _words("one two three four five six seven eight nine ten several both few couple")
+
+#: Auxiliaries and copulas, never nouns.
+AUXILIARIES: frozenset[str] = _words(
+    "is are was were am be being been 's 're 'm 've 'll 'd n't do does did have has had having gonna wanna gotta"
+)
+
+#: Colour words: "the yellow and white mug" is one noun phrase.
+COLOURS: frozenset[str] = _words(
+    "red orange yellow green blue purple pink brown black white gray grey silver gold golden beige tan cyan "
+    "magenta violet navy dark light pale bright"
+)
+
+#: Words after which a new clause may start, when a verb or pronoun follows ("take the book and put it ...").
+CLAUSE_LINKS: frozenset[str] = _words("and then so but or")
+
+#: Pronouns that stand for an object named earlier ("take the book and put it in the oven").
+OBJECT_PRONOUNS: frozenset[str] = _words("it them this that these those one")
+
+#: Prepositions before a noun phrase that make it a place rather than the thing handled ("from the table").
+PLACE_PREPOSITIONS: frozenset[str] = _words(
+    "from to by off of at with for through across along into onto inside in on under behind near beside"
+)
+
+#: Words that open a description of where an object already is: "the block that is on the table",
+#: "the red block lying on the table".
+DESCRIPTION_WORDS: frozenset[str] = _words(
+    "that which who lying sitting standing resting located kept stored hanging found placed"
+)

@@ -27,7 +27,7 @@ from narrated.language.relations import (
     find_relations,
     match_relation,
 )
-from narrated.language.tokenize import tokenize
+from narrated.language.tokenize import clause_breaks, tokenize
 
 BACKENDS = ("rule", "spacy", "auto")
 
@@ -136,14 +136,31 @@ def parse_goal(sentence: str, backend: str = "rule") -> Goal:
 
 
 class _Words:
-    """The tokens of a sentence with disfluencies removed, remembering each word's token index."""
+    """The tokens of a sentence with disfluencies removed, remembering each word's token index and
+    whether punctuation comes before it (`breaks`)."""
 
     def __init__(self, sentence: str) -> None:
         self.sentence = sentence
         self.tokens = tokenize(sentence)
+        punctuated = clause_breaks(sentence)
         kept = [(i, t) for i, t in enumerate(self.tokens) if t not in lexicon.DISFLUENCIES]
         self.index = [i for i, _ in kept]
         self.words = [t for _, t in kept]
+        self.breaks = [k > 0 and any(punctuated[self.index[k - 1] + 1 : i + 1]) for k, (i, _) in enumerate(kept)]
+
+    def clause_start(self, end: int) -> int:
+        """Index of the first word of the clause that word `end` belongs to.
+
+        A clause starts after punctuation, or after "and" / "then" / "so" ... when a verb or pronoun
+        follows ("take the book and put it in the oven").
+        """
+        words = self.words
+        for k in range(min(end, len(words) - 1), 0, -1):
+            if self.breaks[k]:
+                return k
+            if words[k - 1] in lexicon.CLAUSE_LINKS and (words[k] in lexicon.VERBS or words[k] in lexicon.PRONOUNS):
+                return k
+        return 0
 
     def span(self, start: int, end: int) -> Span:
         """Token span of words ``[start, end)``."""
@@ -154,40 +171,71 @@ class _Words:
 
 
 def _is_content(words: list[str], i: int, np_started: bool) -> bool:
+    """Whether ``words[i]`` can be part of a noun phrase here (`np_started`: a noun phrase runs into it)."""
     word = words[i]
+    following = words[i + 1] if i + 1 < len(words) else ""
+    previous = words[i - 1] if i > 0 else ""
     if word in lexicon.MODALS:
         # "can" is a noun inside a phrase ("the coca cola can"), a modal before a verb or pronoun.
-        following = words[i + 1] if i + 1 < len(words) else ""
-        previous = words[i - 1] if i > 0 else ""
         if word != "can" or following in lexicon.BASE_VERBS or following in lexicon.PRONOUNS:
             return False
         return np_started or previous in lexicon.DETERMINERS
-    return word not in lexicon.CLOSED and match_relation(words, i) is None
+    if match_relation(words, i) is not None:
+        return False
+    if word not in lexicon.CLOSED:
+        return True
+    opened = np_started or previous in lexicon.NOUN_DETERMINERS
+    if word in lexicon.POSITION_WORDS or (word in lexicon.VERBS and word.endswith(("ing", "ed"))):
+        # "the left plate", "the back burner", "the sliding cabinet", "the grasped block"
+        return opened and i + 1 < len(words) and _is_content(words, i + 1, np_started=True)
+    if word in lexicon.NOUN_VERBS:
+        # "the sink", "the toilet paper roll"; but a plural before it is its subject ("the cups stand ...").
+        plural_before = np_started and previous.endswith("s") and not previous.endswith("ss")
+        return opened and not plural_before
+    # "the sink", "a slice", "the clean plate", "2 slices": a verb form no verb would follow.
+    verb_form = word in lexicon.VERBS and word not in lexicon.AUXILIARIES
+    return verb_form and (previous in lexicon.NOUN_DETERMINERS or previous in lexicon.NUMBERS or previous.isdigit())
 
 
-def _noun_phrase_at(words: list[str], i: int, stop: int) -> int:
-    """End of the noun phrase starting at content word `i` (exclusive), not past `stop`."""
+def _noun_phrase_at(words: list[str], i: int, stop: int, breaks: list[bool] | None = None) -> int:
+    """End of the noun phrase starting at content word `i` (exclusive), not past `stop`.
+
+    With `breaks` (punctuation before each word) a phrase ends at punctuation ("the knife, rinse it").
+    """
     j = i
     while j < stop:
+        if j > i and breaks is not None and breaks[j] and words[j - 1] not in lexicon.COLOURS:
+            break
         if _is_content(words, j, np_started=j > i):
             j += 1
         elif words[j] == "of" and j > i and j + 1 < stop and _is_content(words, j + 1, np_started=True):
             j += 2  # "a can of soup"
+        elif (
+            words[j] in {"and", "or"}
+            and j > i
+            and words[j - 1] in lexicon.COLOURS
+            and j + 1 < stop
+            and words[j + 1] in lexicon.COLOURS
+        ):
+            j += 2  # "the yellow and white mug"
         else:
             break
     return j
 
 
-def _first_noun_phrase(words: list[str], start: int, stop: int, strict: bool) -> tuple[int, int] | str:
+def _first_noun_phrase(
+    words: list[str], start: int, stop: int, strict: bool, breaks: list[bool] | None = None
+) -> tuple[int, int] | str:
     """The first noun phrase naming a scene object in ``words[start:stop]``, or why there is none.
 
     With `strict` only determiners and adverbs may come before it (the object right after a relation).
+    With `breaks` a phrase ends at punctuation.
     """
     i = start
     while i < stop:
         word = words[i]
         if _is_content(words, i, np_started=False):
-            end = _noun_phrase_at(words, i, stop)
+            end = _noun_phrase_at(words, i, stop, breaks)
             following = words[end] if end < len(words) else ""
             # A content word that no determiner opens and a determiner or pronoun follows is most likely
             # a verb missing from the lexicon ("I'm chucking the ball ...").
@@ -220,12 +268,13 @@ def _parse_rule(sentence: str) -> ParsedGoal:
     for number, match in enumerate(matches):
         following = matches[number + 1].start if number + 1 < len(matches) else len(words)
         attempts.append(_subject_relation_object(text, match, following))
-    reasons = []
-    for attempt in attempts:
-        if isinstance(attempt, str):
-            reasons.append(attempt)
-            continue
-        subject, match, obj = attempt
+    reasons = [attempt for attempt in attempts if isinstance(attempt, str)]
+    found = [attempt for attempt in attempts if not isinstance(attempt, str)]
+    # A relation that only says where the object is now or comes from ("the block that is on the table",
+    # "take the can out of the pot") gives way to a later one ("... and put it on the table").
+    goals = [attempt for attempt in found if not _is_background(text, *attempt)] or found
+    if goals:
+        subject, match, obj = goals[0]
         if not match.supported:
             raise UnsupportedRelationError(sentence, match.name)
         return ParsedGoal(
@@ -248,7 +297,7 @@ def _subject_relation_object(text: _Words, match: RelationMatch, following: int)
     obj = _first_noun_phrase(words, match.end, following, strict=True)
     if isinstance(obj, str):
         return f"{name!r}: {obj}"
-    subject = _first_noun_phrase(words, 0, match.start, strict=False)
+    subject = _subject_before(text, match.start)
     if isinstance(subject, str):
         # "into the bowl goes the orange": the subject comes after the object.
         fronted = all(word in lexicon.ADVERBS for word in words[: match.start])
@@ -256,6 +305,70 @@ def _subject_relation_object(text: _Words, match: RelationMatch, following: int)
         if isinstance(subject, str):
             return f"{name!r}: nothing before it names the object that moves"
     return subject, match, obj
+
+
+def _subject_before(text: _Words, relation_start: int) -> tuple[int, int] | str:
+    """The object that moves, named before the relation.
+
+    The first noun phrase of the relation's own clause ("walk to the sink and put the sponge in the
+    sink" → sponge); if that clause names it with a pronoun, the object the pronoun stands for ("take the
+    book and put it in the oven" → book); else the first noun phrase of the sentence.
+    """
+    words = text.words
+    start = text.clause_start(relation_start)
+    if start > 0:
+        subject = _first_noun_phrase(words, start, relation_start, strict=False, breaks=text.breaks)
+        if not isinstance(subject, str):
+            return subject
+        if any(word in lexicon.OBJECT_PRONOUNS for word in words[start:relation_start]):
+            antecedent = _antecedent(text, start)
+            if antecedent is not None:
+                return antecedent
+    return _first_noun_phrase(words, 0, relation_start, strict=False, breaks=text.breaks)
+
+
+def _noun_phrases(text: _Words, start: int, stop: int) -> list[tuple[int, int]]:
+    """Every noun phrase naming a scene object in ``words[start:stop]``, left to right."""
+    phrases = []
+    while start < stop:
+        phrase = _first_noun_phrase(text.words, start, stop, strict=False, breaks=text.breaks)
+        if isinstance(phrase, str):
+            break
+        phrases.append(phrase)
+        start = phrase[1]
+    return phrases
+
+
+def _antecedent(text: _Words, stop: int) -> tuple[int, int] | None:
+    """What a pronoun after ``words[:stop]`` stands for: the last object handled there, i.e. the last
+    noun phrase not introduced by a preposition ("pick up the mug from the table and put it ..." → mug)."""
+    words = text.words
+    relation_ends = {match.end for match in find_relations(words[:stop])}
+    handled = []
+    for start, end in _noun_phrases(text, 0, stop):
+        before = start - 1
+        while before >= 0 and (words[before] in lexicon.DETERMINERS or words[before] in lexicon.NUMBERS):
+            before -= 1
+        if before < 0 or (words[before] not in lexicon.PLACE_PREPOSITIONS and before + 1 not in relation_ends):
+            handled.append((start, end))
+    return handled[-1] if handled else None
+
+
+def _is_background(text: _Words, subject: tuple[int, int], match: RelationMatch, obj: tuple[int, int]) -> bool:
+    """Whether a relation says where the subject is or comes from rather than where it should go: it is
+    "out of" / "away from", or a description follows the noun phrase right before it ("the block that is
+    on the table", "the red block lying on the table")."""
+    if match.name in {"outside", "away from"}:
+        return True
+    words = text.words
+    start = text.clause_start(match.start)
+    if words[start : start + 2] in (["there", "is"], ["there", "'s"], ["there", "are"]):
+        return True  # "there is a knife on the counter, put it in the drawer"
+    before = [phrase for phrase in _noun_phrases(text, start, match.start) if phrase[1] <= match.start]
+    if not before:
+        return False
+    between = words[before[-1][1] : match.start]
+    return bool(between) and between[0] in lexicon.DESCRIPTION_WORDS and len(between) <= 3
 
 
 def _containment(text: _Words, matches: list[RelationMatch]):

@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from narrated.goals import RELATIONS
+from narrated.language import lexicon
 
 
 def _side_phrases(side: str) -> list[str]:
@@ -185,11 +186,14 @@ def match_relation(tokens: list[str], start: int) -> RelationMatch | None:
 def _is_place(tokens: list[str], index: int) -> bool:
     if index < len(tokens) and tokens[index] == "the":
         index += 1
-    return (
-        index < len(tokens)
-        and tokens[index] in _PLACE_WORDS
-        and (index + 1 >= len(tokens) or tokens[index + 1] not in {"of", "side", "hand"})
-    )
+    if index >= len(tokens) or tokens[index] not in _PLACE_WORDS:
+        return False
+    following = tokens[index + 1] if index + 1 < len(tokens) else ""
+    if following in {"of", "side", "hand"}:
+        return False
+    # "on the left plate": the place word modifies a noun, so the preposition relates two objects.
+    names_object = following not in lexicon.CLOSED or following in lexicon.NOUN_VERBS
+    return not (following and names_object and match_relation(tokens, index + 1) is None)
 
 
 def find_relations(tokens: list[str]) -> list[RelationMatch]:

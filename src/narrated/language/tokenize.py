@@ -64,3 +64,25 @@ def tokenize(sentence: str) -> list[str]:
         "book"]``.
     """
     return [token for token, _, _ in tokenize_with_offsets(sentence)]
+
+
+_CLAUSE_PUNCTUATION = frozenset(",;:.!?()")
+
+
+def clause_breaks(sentence: str) -> list[bool]:
+    """For each token of `tokenize(sentence)`, whether punctuation that can end a clause (, ; : . ! ?)
+    stands between it and the token before.
+
+    Args:
+        sentence: any text, e.g. ``"pick up the knife, rinse it, and put it in the drawer"``.
+
+    Returns:
+        One flag per token; the first token's is False.
+    """
+    text = _normalise(sentence)
+    tokens = tokenize_with_offsets(sentence)
+    breaks = [False] * len(tokens)
+    for k in range(1, len(tokens)):
+        between = text[tokens[k - 1][2] : tokens[k][1]]
+        breaks[k] = any(character in _CLAUSE_PUNCTUATION for character in between)
+    return breaks
