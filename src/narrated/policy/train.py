@@ -84,7 +84,7 @@ class Config:
         """Raise `narrated.errors.ConfigError` for a setting out of range or inconsistent with another."""
         check_fields(self)
         if self.augment_shift and self.obs != "rgb":
-            raise ConfigError("--augment-shift shifts images; it needs --obs rgb")
+            raise ConfigError("--augment-shift shifts images; it needs --obs rgb (obs='rgb')")
         if self.buffer_size is not None and self.buffer_size < self.batch_size:
             raise ConfigError(f"--buffer-size ({self.buffer_size}) must hold at least one batch "
                               f"(--batch-size {self.batch_size})")
@@ -145,13 +145,11 @@ def train(config: Config, scorer=None) -> TrainResult:
         factories = [_with_scorer(config, scorer)]
     env = SubprocVecEnv(factories) if config.n_envs > 1 and scorer is None else DummyVecEnv(factories)
     out = Path(config.output) / config.run_name()
-    resume = out / "resume" / "model.zip"
+    resume = resume_folder(out)
     stamp = time.strftime("%Y%m%d-%H%M%S")
     log_dir = Path(config.runs_dir) / f"train-policy__{config.run_name()}__{config.seed}__{stamp}"
-    if resume.exists():
-        model = PaperDQN.load(resume, env=env, tensorboard_log=str(log_dir))
-        if (out / "resume" / "replay_buffer.pkl").exists():
-            model.load_replay_buffer(out / "resume" / "replay_buffer.pkl")
+    if resume is not None:
+        model = load_resume(resume, env, str(log_dir))
         print(f"resuming {config.run_name()} from {model.num_timesteps} action selections")
     else:
         buffer = config.buffer_size or (50_000 if config.obs == "rgb" else 100_000)
@@ -225,12 +223,61 @@ def _callbacks(config: Config, out: Path, scorer):
 
         def _on_step(self) -> bool:
             if config.checkpoint_every and self.num_timesteps % config.checkpoint_every < self.training_env.num_envs:
-                (out / "resume").mkdir(parents=True, exist_ok=True)
-                self.model.save(out / "resume" / "model.zip")
-                self.model.save_replay_buffer(out / "resume" / "replay_buffer.pkl")
+                save_resume(self.model, out)
             return True
 
     return CallbackList([LearningCurve(), Resumable()]), curve
+
+
+def save_resume(model, out: Path) -> Path:
+    """Write SB3's model and replay buffer as ``out/resume``, swapped in whole (SB3 writes in place): a kill
+    at any moment leaves the previous checkpoint or the new one, never a half-written file."""
+    import shutil
+    import tempfile
+
+    out.mkdir(parents=True, exist_ok=True)
+    partial = Path(tempfile.mkdtemp(prefix=".resume.partial-", dir=out))
+    model.save(partial / "model.zip")
+    model.save_replay_buffer(partial / "replay_buffer.pkl")
+    final, old = out / "resume", out / ".resume.old"
+    if old.exists():
+        shutil.rmtree(old)
+    if final.exists():
+        final.rename(old)
+    partial.rename(final)
+    shutil.rmtree(old, ignore_errors=True)
+    return final
+
+
+def resume_folder(out: Path) -> Path | None:
+    """The newest complete resume checkpoint: ``out/resume``, or ``out/.resume.old`` if a kill came between
+    `save_resume`'s two renames; None if there is none. Stale partial folders are removed."""
+    import shutil
+
+    for stale in Path(out).glob(".resume.partial-*"):
+        shutil.rmtree(stale, ignore_errors=True)
+    for folder in (Path(out) / "resume", Path(out) / ".resume.old"):
+        if (folder / "model.zip").is_file():
+            return folder
+    return None
+
+
+def load_resume(folder: Path, env, tensorboard_log: str):
+    """The SB3 model (and replay buffer) saved by `save_resume`; a corrupt one is refused with what to do."""
+    import pickle
+    import zipfile
+
+    from narrated.policy.checkpoint import PolicyCheckpointError
+    from narrated.policy.nets import PaperDQN
+
+    try:
+        model = PaperDQN.load(folder / "model.zip", env=env, tensorboard_log=tensorboard_log)
+        if (folder / "replay_buffer.pkl").is_file():
+            model.load_replay_buffer(folder / "replay_buffer.pkl")
+    except (zipfile.BadZipFile, EOFError, pickle.UnpicklingError, KeyError, ValueError, OSError) as error:
+        raise PolicyCheckpointError(f"{folder}: the resume checkpoint cannot be read ({type(error).__name__}: "
+                                    f"{error}); delete {folder} to train from the start") from error
+    return model
 
 
 def _jsonable(config: Config) -> dict:
