@@ -8,11 +8,11 @@ errors, when the parser raises the expected error (`UnsupportedRelationError` na
 Real-style sets (`tests/language/data/real_style/`, instructions worded like public robot and household
 datasets): an instruction counts as correct when the subject's head noun, the relation and the object's
 head noun are right (or the expected error is raised); whole-phrase matches are reported beside it. The
-held-out set is scored only when named.
+held-out and fresh sets are scored only when named.
 
 Usage::
 
-    python benchmarks/parser_accuracy.py [--backends rule spacy auto] [--sets fixture tuning held_out]
+    python benchmarks/parser_accuracy.py [--backends rule spacy auto] [--sets fixture tuning held_out fresh]
         [--show-failures]
 """
 
@@ -29,7 +29,7 @@ from narrated.language import ParseError, UnsupportedRelationError, parse
 
 DATA = Path(__file__).resolve().parents[1] / "tests" / "language" / "data"
 FIXTURE = DATA / "parser_fixture.jsonl"
-REAL_STYLE = {"tuning": DATA / "real_style" / "tuning.txt", "held_out": DATA / "real_style" / "held_out.txt"}
+REAL_STYLE = {name: DATA / "real_style" / f"{name}.txt" for name in ("tuning", "held_out", "fresh")}
 
 
 def load_fixture(path: Path = FIXTURE) -> list[dict]:
@@ -123,14 +123,20 @@ def report_real_style(name: str, backends: list[str], show_failures: bool) -> No
     path = REAL_STYLE[name]
     entries = load_real_style(path)
     print(f"{name}: {path.relative_to(DATA.parents[2])} ({len(entries)} instructions)")
+    _print_reports(backends, lambda backend: evaluate_real_style(backend, entries), "", show_failures)
+
+
+def _print_reports(backends: list[str], evaluate_backend, label: str, show_failures: bool) -> None:
+    """One line of scores per backend (`label` before them), and each failure when asked."""
     for backend in backends:
         try:
-            report = evaluate_real_style(backend, entries)
+            report = evaluate_backend(backend)
         except ImportError as error:
             print(f"  {backend}: unavailable ({error})")
             continue
-        parts = [f"{key} {hit}/{n} = {hit / n:.1%}" for key, (hit, n) in report["scores"].items() if n]
-        print(f"  {backend}: " + "; ".join(parts))
+        parts = [f"{name} {hit}/{n} = {hit / n:.1%}" for name, (hit, n) in report["scores"].items() if n]
+        speed = f"; {report['ms_per_utterance']:.2f} ms/utterance" if "ms_per_utterance" in report else ""
+        print(f"  {backend}: {label}" + "; ".join(parts) + speed)
         if show_failures:
             for sentence, want, got in report["failures"]:
                 print(f"      {sentence!r}\n          expected {want}\n          got      {got}")
@@ -141,7 +147,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--backends", nargs="+", default=["rule", "spacy"])
     parser.add_argument(
         "--sets", nargs="+", choices=["fixture", *REAL_STYLE], default=["fixture", "tuning"],
-        help="what to score (the held-out set only when named)",
+        help="what to score (the held-out and fresh sets only when named)",
     )
     parser.add_argument("--show-failures", action="store_true")
     args = parser.parse_args(argv)
@@ -157,17 +163,7 @@ def main(argv: list[str] | None = None) -> int:
 def report_fixture(backends: list[str], show_failures: bool) -> None:
     entries = load_fixture()
     print(f"fixture: {FIXTURE.relative_to(FIXTURE.parents[3])} ({len(entries)} utterances)")
-    for backend in backends:
-        try:
-            report = evaluate(backend, entries)
-        except ImportError as error:
-            print(f"{backend}: unavailable ({error})")
-            continue
-        parts = [f"{name} {hit}/{n} = {hit / n:.1%}" for name, (hit, n) in report["scores"].items() if n]
-        print(f"{backend}: exact match " + "; ".join(parts) + f"; {report['ms_per_utterance']:.2f} ms/utterance")
-        if show_failures:
-            for sentence, want, got in report["failures"]:
-                print(f"    {sentence!r}\n        expected {want}\n        got      {got}")
+    _print_reports(backends, lambda backend: evaluate(backend, entries), "exact match ", show_failures)
 
 
 if __name__ == "__main__":
