@@ -26,6 +26,7 @@ COMMANDS: dict[str, str] = {
     "benchmark-rewards": "narrated.reward.benchmark",
     "plot": "narrated.reward.plot",
     "ingest": "narrated.demos.ingest",
+    "export": "narrated.demos.export",
     "reproduce": "narrated.report.reproduce",
 }
 
