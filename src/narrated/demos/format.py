@@ -123,10 +123,11 @@ def write_video(path: str | os.PathLike, frames, fps: float, audio_path: str | o
     import imageio_ffmpeg
 
     with atomic_path(path) as tmp:
-        writer = None
+        writer, sent, size = None, 0, None
         for frame in frames:
             if writer is None:
                 height, width = frame.shape[:2]
+                size = (width, height)
                 writer = imageio_ffmpeg.write_frames(
                     str(tmp),
                     (width, height),
@@ -142,10 +143,51 @@ def write_video(path: str | os.PathLike, frames, fps: float, audio_path: str | o
                     output_params=["-crf", "18", "-preset", "veryfast"],
                 )
                 writer.send(None)
-            writer.send(frame.tobytes() if hasattr(frame, "tobytes") else bytes(frame))
+            try:
+                writer.send(frame.tobytes() if hasattr(frame, "tobytes") else bytes(frame))
+            except (OSError, RuntimeError) as error:
+                _encoder_failed(path, tmp, error)
+            sent += 1
         if writer is None:
             raise ValueError(f"no frames to write to {path}")
-        writer.close()
+        try:
+            writer.close()
+        except (OSError, RuntimeError) as error:
+            _encoder_failed(path, tmp, error)
+        verify_video(tmp, sent, size, name=path)
+
+
+def _encoder_failed(path: str | os.PathLike, tmp: Path, error: BaseException) -> None:
+    """Raise the real cause of an ffmpeg failure: a full disk as ENOSPC, anything else as `VideoError`."""
+    import errno
+    import shutil
+
+    if shutil.disk_usage(tmp.parent).free < 16 * 2**20:
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path)) from error
+    detail = str(error).strip().splitlines()[-1] if str(error).strip() else type(error).__name__
+    raise VideoError(f"{path}: ffmpeg could not encode the video ({detail}); check that the folder is writable "
+                     "and the frames are (H, W, 3) uint8 with even H and W") from error
+
+
+class VideoError(NarratedError):
+    """A video could not be written, or what was written is not the video that was meant."""
+
+
+def verify_video(path: str | os.PathLike, n_frames: int, size: tuple[int, int] | None,
+                 name: str | os.PathLike | None = None) -> None:
+    """Decode the mp4 at `path`; raise `VideoError` unless it has `n_frames` frames of (width, height) `size`."""
+    import imageio_ffmpeg
+
+    try:
+        reader = imageio_ffmpeg.read_frames(str(path))
+        meta = next(reader)
+        reader.close()
+        count, _ = imageio_ffmpeg.count_frames_and_secs(str(path))
+    except (RuntimeError, StopIteration, OSError) as error:
+        raise VideoError(f"{name or path}: the encoded video cannot be decoded ({error}); nothing was kept") from error
+    if count != n_frames or (size is not None and tuple(meta["size"]) != tuple(size)):
+        raise VideoError(f"{name or path}: the encoded video has {count} frames of {meta['size']}, not {n_frames} "
+                         f"of {size}; nothing was kept (check free disk space and run again)")
 
 
 def write_table(path: str | os.PathLike, table) -> None:

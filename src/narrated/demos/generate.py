@@ -20,7 +20,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from narrated.errors import ConfigError, check_fields, validate_on_init
+from narrated.errors import ConfigError, check_fields, flag, validate_on_init
 
 EVAL_SEED_BASE = 1_000_000
 
@@ -55,6 +55,9 @@ class Config:
     beside_spread: float | None = None
     """Sideways offset of such placements, at most this fraction of their distance; None: the
     teacher's default, 0.35."""
+    overwrite: bool = False
+    """Delete the dataset in --out first if it was made with other settings (without it, such a re-run is
+    refused, naming the settings that differ)."""
 
     def __post_init__(self) -> None:
         validate_on_init(self)
@@ -98,6 +101,7 @@ def generate_dataset(config: Config, progress: bool = True) -> dict[str, Any]:
     if config.audio and shutil.which("espeak-ng") is None:
         raise RuntimeError("--audio needs espeak-ng: install it (Debian: apt-get install espeak-ng)")
     root = Path(config.out)
+    claim_folder(root, config)
     (root / "meta" / "episodes").mkdir(parents=True, exist_ok=True)
     seeds = [config.seed + k for k in range(config.videos)]
     todo = [s for s in seeds if not _is_done(root, video_id(s), config.audio)]
@@ -127,6 +131,54 @@ def generate_dataset(config: Config, progress: bool = True) -> dict[str, Any]:
         "replanned": sum(d["plan_attempts"] > 1 for d in demos),
         "skipped": len(seeds) - len(todo),
     }
+
+
+#: Settings that decide what the videos are; one dataset folder holds videos of one setting only.
+SETTINGS = ("seed", "image_size", "fps", "split", "min_demos", "max_demos", "beside_distance", "beside_spread",
+            "audio")
+#: What `narrated generate` writes into a dataset folder (all that `--overwrite` deletes).
+DATASET_ENTRIES = ("meta", "videos", "narration", "audio", "frames", "frames.parquet")
+
+
+def claim_folder(root: Path, config: Config) -> None:
+    """Record this run's `SETTINGS` in ``meta/settings.json``, or refuse a folder made with other settings.
+
+    Raises:
+        narrated.errors.PathError: --out holds other files, or a dataset made with other settings (and
+            not `Config.overwrite`).
+    """
+    from narrated.demos.format import write_json
+    from narrated.errors import PathError
+
+    wanted = json.loads(json.dumps({k: getattr(config, k) for k in SETTINGS}))
+    previous = _previous_settings(root)
+    if previous is None and root.is_dir() and any(p.name not in DATASET_ENTRIES for p in root.iterdir()):
+        raise PathError(f"--out {root} holds files that are not a narrated dataset; choose an empty or new folder")
+    differing = [k for k in SETTINGS if previous is not None and k in previous and previous[k] != wanted[k]]
+    if differing and not config.overwrite:
+        changes = ", ".join(f"{flag(k)} {previous[k]!r} -> {wanted[k]!r}" for k in differing)
+        raise PathError(f"--out {root} holds a dataset made with other settings ({changes}); choose another --out, "
+                        "re-run with the old settings to resume, or pass --overwrite to delete it")
+    if differing:
+        for name in DATASET_ENTRIES:
+            path = root / name
+            if path.is_dir():
+                shutil.rmtree(path)
+            elif path.exists():
+                path.unlink()
+    write_json(root / "meta" / "settings.json", wanted)
+
+
+def _previous_settings(root: Path) -> dict[str, Any] | None:
+    for path, key in ((root / "meta" / "settings.json", None), (root / "meta" / "info.json", "config")):
+        if path.is_file():
+            try:
+                data = json.loads(path.read_text(encoding="utf-8"))
+            except (json.JSONDecodeError, UnicodeDecodeError):
+                continue
+            data = data.get(key, {}) if key else data
+            return data if isinstance(data, dict) else None
+    return {} if (root / "meta").is_dir() else None
 
 
 def video_id(seed: int) -> str:
