@@ -27,6 +27,7 @@ COMMANDS: dict[str, str] = {
     "plot": "narrated.reward.plot",
     "ingest": "narrated.demos.ingest",
     "export": "narrated.demos.export",
+    "record": "narrated.policy.record",
     "reproduce": "narrated.report.reproduce",
 }
 
