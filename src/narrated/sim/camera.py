@@ -112,6 +112,26 @@ class Camera:
         return Camera(width, height, self.eye, self.target, self.up, self.fov, self.near, self.far)
 
 
+def fit_fov(eye, target, points, aspect: float, margin: float = 0.05, up=(0.0, 0.0, 1.0)) -> float:
+    """The vertical field of view (degrees) of a camera at `eye` looking at `target` that just sees `points`.
+
+    Args:
+        eye: camera position (m).
+        target: the point it looks at (m).
+        points: world points (N, 3) that must project inside the image, all in front of the camera.
+        aspect: image width / height.
+        margin: extra fraction of the half-extent left around the farthest point.
+        up: world up vector.
+    """
+    view = _look_at(eye, target, up)
+    local = np.c_[np.asarray(points, float), np.ones(len(points))] @ view.T
+    depth = -local[:, 2]
+    if (depth <= 0).any():
+        raise ValueError("every point must lie in front of the camera")
+    half = max(np.max(np.abs(local[:, 1]) / depth), np.max(np.abs(local[:, 0]) / depth) / aspect)
+    return math.degrees(2 * math.atan(half * (1 + margin)))
+
+
 def _look_at(eye, target, up) -> np.ndarray:
     eye, target, up = (np.asarray(v, dtype=float) for v in (eye, target, up))
     forward = target - eye

@@ -27,6 +27,8 @@ FINGER_JOINTS = {8: -1, 11: 1}  # joint index -> sign of "open"
 DOWN = (0.0, math.pi, 0.0)
 #: Where the arm rests between demonstrations: high, out of the workspace's middle.
 REST_POSITION = (-0.3, 0.3, 0.4)
+#: The elbow-up arm posture (joint angles, rad) that `TabletopScene.pose_arm_naturally` keeps close to.
+NATURAL_ARM_POSE = (0.0, 0.5, 0.0, -1.6, 0.0, 1.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -383,6 +385,35 @@ class TabletopScene:
             self._pose_arm()
         if self._held is not None:
             self._follow_gripper()
+
+    def pose_arm_naturally(self, position=None, yaw: float = 0.0, iterations: int = 3) -> float:
+        """Re-pose the arm elbow-up with the fingertips at `position` (default: where they are); returns the miss (m).
+
+        Null-space inverse kinematics within the joint limits, started from and drawn towards
+        `NATURAL_ARM_POSE`, the gripper pointing down and turned by `yaw` (rad) about the vertical (at 0 its
+        fingers close along x, as `move_gripper` leaves them). The held object is not moved, and the arm
+        collides with nothing, so only how the arm looks changes: for display (videos), inside `snapshot`.
+        (`move_gripper`'s IK starts from the arm's current joints, which can fold the elbow down beside the
+        held object and the forearm over it.)
+        """
+        if self.robot is None:
+            raise RuntimeError("this scene has no robot")
+        p, cid = self._p, self.client
+        target = np.asarray(self.gripper_position() if position is None else position, dtype=float)
+        limits = [p.getJointInfo(self.robot, j, physicsClientId=cid)[8:10] for j in ARM_JOINTS]
+        lower, upper = [low for low, _ in limits], [high for _, high in limits]
+        self._arm_pose = list(NATURAL_ARM_POSE)
+        self._pose_arm()
+        for _ in range(iterations):
+            joints = p.calculateInverseKinematics(
+                self.robot, END_EFFECTOR_LINK, (target + [0.0, 0.0, GRIPPER_LENGTH]).tolist(),
+                p.getQuaternionFromEuler((DOWN[0], DOWN[1], DOWN[2] + yaw)), lowerLimits=lower, upperLimits=upper,
+                jointRanges=[high - low for low, high in limits], restPoses=list(NATURAL_ARM_POSE),
+                maxNumIterations=100, physicsClientId=cid,
+            )
+            self._arm_pose = list(joints[: len(ARM_JOINTS)])
+            self._pose_arm()
+        return float(np.linalg.norm(self.gripper_position() - target))
 
     def open_gripper(self, is_open: bool = True) -> None:
         """Open or close the fingers (cosmetic: a held object is attached kinematically)."""
