@@ -85,7 +85,7 @@ ADVERBS: frozenset[str] = _words(
     "gently carefully slowly quickly simply really actually basically sure not already still once all way "
     "exactly directly neatly softly lightly right to up down away back about but or nor if when while after "
     "before until as since because how from with at by for off through across along of wait hey good great "
-    "nice perfect there here too today quick like no hi hello thanks"
+    "nice perfect there here too today quick like no hi hello thanks in on into onto inside upon atop behind under"
 )
 
 #: Nouns that are not scene objects; a noun phrase ending in one is never a subject or object
