@@ -43,7 +43,8 @@ class Config:
     """Ingest a real narrated video (with its transcript, or speech recognition) as a dataset folder."""
 
     video: Annotated[tyro.conf.Positional[str], tyro.conf.arg(metavar="VIDEO")]
-    """The video file: an .mp4 is copied as it is; anything else FFmpeg decodes is re-encoded to H.264."""
+    """The video file: an .mp4 is copied as it is; anything else FFmpeg decodes is re-encoded to H.264. Or a
+    LeRobot v3.0 dataset folder: each episode becomes a demonstration narrated by its task (no --transcript)."""
     out: Path
     """The dataset folder to write (must not exist yet, or be empty, unless --overwrite)."""
     transcript: Path | None = None
@@ -109,6 +110,10 @@ def ingest(config: Config) -> dict[str, Any]:
         narrated.demos.transcripts.TranscriptError: the transcript is unreadable or does not fit the video.
         narrated.demos.asr.ASRError: speech recognition cannot run (no audio, no model, ...).
     """
+    if Path(config.video).is_dir():  # a LeRobot v3.0 dataset folder: the tasks of its episodes are the narration
+        from narrated.demos.lerobot import ingest_lerobot
+
+        return ingest_lerobot(config)
     if config.asr == (config.transcript is not None):
         raise IngestError("give either --transcript FILE or --asr (exactly one of them)")
     video, out = Path(config.video), Path(config.out)
