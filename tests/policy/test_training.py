@@ -145,15 +145,40 @@ def test_instruct_smoke(trained, tmp_path, stand_in_scorer):
 @pytest.mark.parametrize(
     ("sentence", "message"),
     [
-        ("put the zebra inside the red box", "no object called 'zebra'"),
-        ("put the cube under the red box", "not supported"),
-        ("put the cube on the red box", "not supported"),
-        ("put the cube inside the duck", "not a container"),
+        ("put the zebra inside the red box", "no object called 'zebra'.*subjects for 'in': ball, can"),
+        ("put the cube under the red box", "supported relations: in, on, behind"),
+        ("put the cube on the red box", "cannot use 'box' as the reference of 'on'; references for 'on': board, book"),
+        ("put the cube inside the duck", "references for 'in': basket, bowl, box"),
+        ("put the book left of the bowl", "cannot use 'book' as the subject"),
+        ("put the cube left of the red cube", "both a cube"),
     ],
 )
 def test_instruct_clear_errors(sentence, message):
     with pytest.raises(InstructionError, match=message):
         task_from_sentence(sentence)
+
+
+def test_an_in_policy_refuses_other_relations(trained):
+    result, _ = trained
+    with pytest.raises(InstructionError, match="this policy carries out 'in'.*default six-relation policy"):
+        instruct(InstructConfig("put the duck to the left of the book", policy=result.policy_dir, detector=False))
+
+
+@pytest.mark.parametrize("make_bad", ["missing", "reward_checkpoint", "future_format"])
+def test_bad_policy_folders_are_one_line_errors(tmp_path, trained, make_bad):
+    import shutil
+
+    folder = tmp_path / "policy"
+    if make_bad == "reward_checkpoint":
+        folder.mkdir()
+        (folder / "config.json").write_text(json.dumps({"format_version": 3, "model": {}}))
+    elif make_bad == "future_format":
+        shutil.copytree(trained[0].policy_dir, folder, ignore=shutil.ignore_patterns("resume"))
+        meta = json.loads((folder / "config.json").read_text())
+        (folder / "config.json").write_text(json.dumps({**meta, "format_version": 99}))
+    with pytest.raises(InstructionError) as caught:
+        instruct(InstructConfig("put the duck inside the red box", policy=folder, detector=False))
+    assert "\n" not in str(caught.value) and ("policy" in str(caught.value))
 
 
 def test_benchmark_writes_a_row_per_run(tmp_path):

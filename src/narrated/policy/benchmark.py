@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 PAPER = {
     ("object", "oracle"): (0.96, 0.78),
@@ -26,6 +27,13 @@ REWARD_NAMES = {"oracle": "R_gt", "learned": "R_d"}
 class Config:
     """Reproduce Table 2: success of trained policies on seen and unseen objects."""
 
+    task: Literal["in", "relations"] = "in"
+    """"in": the paper's Table 2; "relations": Table 2b, one ObjectPolicyNet for all six relations per seed and
+    reward, success per relation, beside the "in" specialist (see `narrated.policy.table2b`)."""
+    relations_timesteps: int = 40_000
+    """--task relations: action selections per six-relation run (the specialist gets --timesteps)."""
+    specialist: bool = True
+    """--task relations: also train the "in" specialist (PlaceObject-v0) for the comparison."""
     obs: tuple[str, ...] = ("object", "rgb")
     """Networks to train: object (ObjectPolicyNet) and/or rgb (RGBPolicyNet)."""
     rewards: tuple[str, ...] = ("oracle", "learned")
@@ -70,6 +78,14 @@ def run(config: Config) -> None:
 
     out = Path(config.output)
     out.mkdir(parents=True, exist_ok=True)
+    if config.task == "relations":
+        from narrated.policy.table2b import run_table
+
+        obs = config.obs[0] if len(config.obs) == 1 else "object"
+        run_table(config.rewards, config.seeds, config.relations_timesteps, config.timesteps, out,
+                  config.test_episodes, config.curve_every, config.curve_episodes, config.workers,
+                  specialist=config.specialist, obs=obs, shaping_scale=config.shaping_scale)
+        return
     jobs = [(obs, reward, True, seed) for obs in config.obs for reward in config.rewards for seed in config.seeds]
     if config.ablation:
         jobs += [("object", "oracle", False, seed) for seed in config.seeds[: config.ablation_seeds or None]]

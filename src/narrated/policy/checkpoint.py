@@ -19,7 +19,10 @@ from narrated.errors import NarratedError
 #: 3: the container's offset is read from its footprint (`container_footprint_centre`), not a fixed plane.
 #: 4: the RGB observation comes from `observation_camera`, anti-aliased; object observations are unchanged, so
 #: format-3 object policies still load.
-FORMAT_VERSION = 4
+#: 5: ``task`` ("in" or "relations") recorded; a "relations" policy sees the relation one-hot. Format-4 (and
+#: object format-3) policies are "in" policies and still load.
+FORMAT_VERSION = 5
+TASKS = ("in", "relations")
 #: The oldest format each observation mode still reads.
 OLDEST_READABLE = {"object": 3, "rgb": 4}
 
@@ -41,6 +44,20 @@ class Policy:
     q_net: object
     obs_mode: str
     config: dict
+    task: str = "in"
+
+    @property
+    def relations(self) -> tuple[str, ...]:
+        """The relations this policy was trained to carry out."""
+        from narrated.goals import RELATIONS
+
+        return ("in",) if self.task == "in" else RELATIONS
+
+    def env_kwargs(self) -> dict:
+        """The `PlaceObjectEnv` keyword arguments that give this policy the observations it was trained on."""
+        from narrated.goals import RELATIONS
+
+        return {} if self.task == "in" else {"relations": RELATIONS}
 
     def act(self, observation) -> int:
         """The greedy action for one observation."""
@@ -52,13 +69,15 @@ class Policy:
                     "rgb": torch.as_tensor(np.asarray(observation["rgb"]), dtype=torch.float32)[None],  # scaled by SB3
                     "step": torch.as_tensor(np.asarray(observation["step"]), dtype=torch.float32)[None],
                 }
+                if "goal" in observation:
+                    tensor["goal"] = torch.as_tensor(np.asarray(observation["goal"]), dtype=torch.float32)[None]
             else:
                 tensor = torch.as_tensor(np.asarray(observation), dtype=torch.float32)[None]
             return int(self.q_net(tensor).argmax(dim=1)[0])
 
 
-def save_policy(model, directory: str | Path, obs_mode: str, config: dict) -> Path:
-    """Write the model's Q network and its configuration to `directory`."""
+def save_policy(model, directory: str | Path, obs_mode: str, config: dict, task: str = "in") -> Path:
+    """Write the model's Q network and its configuration to `directory` (`task`: "in" or "relations")."""
     from safetensors.torch import save_file
 
     from narrated import __version__
@@ -70,7 +89,7 @@ def save_policy(model, directory: str | Path, obs_mode: str, config: dict) -> Pa
     with atomic_path(directory / "model.safetensors") as tmp:
         save_file(state, str(tmp))
     meta = {"format_version": FORMAT_VERSION, "narrated_version": __version__, "obs_mode": obs_mode,
-            "config": config}
+            "task": task, "config": config}
     with atomic_path(directory / "config.json") as tmp:  # written last: a folder with it is complete
         tmp.write_text(json.dumps(meta, indent=2, default=str), encoding="utf-8")
     return directory
@@ -83,6 +102,7 @@ def load_policy(directory: str | Path) -> Policy:
     from safetensors.torch import load_file
     from stable_baselines3.dqn.policies import QNetwork
 
+    from narrated.goals import RELATIONS
     from narrated.policy.envs.place import ACTIONS, observation_space
     from narrated.policy.nets import policy_kwargs
 
@@ -95,11 +115,15 @@ def load_policy(directory: str | Path) -> Policy:
         raise PolicyCheckpointError(f"{directory} has checkpoint format {version}; this version reads "
                                     f"{obs_mode!r} policies of formats {oldest}-{FORMAT_VERSION}; retrain with "
                                     "`narrated train-policy`")
-    space = observation_space(obs_mode)
+    task = meta.get("task", "in")
+    if task not in TASKS:
+        raise PolicyCheckpointError(f"{directory} is a policy of an unknown task {task!r} (known: "
+                                    f"{', '.join(TASKS)}); retrain with `narrated train-policy`")
+    space = observation_space(obs_mode, 0 if task == "in" else len(RELATIONS))
     if obs_mode == "rgb":  # SB3 trains on channel-first images
         image = space["rgb"]
-        space = gym.spaces.Dict({"rgb": gym.spaces.Box(0, 255, image.shape[::-1][:1] + image.shape[:2], np.uint8),
-                                 "step": space["step"]})
+        space = gym.spaces.Dict({**space.spaces,
+                                 "rgb": gym.spaces.Box(0, 255, image.shape[::-1][:1] + image.shape[:2], np.uint8)})
     kwargs = policy_kwargs(obs_mode)
     features = kwargs["features_extractor_class"](space)
     q_net = QNetwork(space, gym.spaces.Discrete(len(ACTIONS)), features, features.features_dim, net_arch=[],
@@ -111,7 +135,7 @@ def load_policy(directory: str | Path) -> Policy:
                                     f"network's weights ({_first_line(error)}); retrain with "
                                     "`narrated train-policy`") from error
     q_net.eval()
-    return Policy(q_net, obs_mode, meta.get("config", {}))
+    return Policy(q_net, obs_mode, meta.get("config", {}), task)
 
 
 def _read_meta(directory: Path) -> dict:

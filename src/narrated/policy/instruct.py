@@ -14,7 +14,11 @@ import tyro
 
 
 class InstructionError(ValueError):
-    """An instruction this policy cannot carry out (unknown object, unsupported relation, not a container)."""
+    """An instruction or policy this command cannot use (unknown object, unsupported relation, bad checkpoint)."""
+
+
+#: The multi-relation R_d policy shipped in the package (`narrated train-policy --task relations --reward learned`).
+DEFAULT_POLICY = Path(__file__).parent / "default"
 
 
 @dataclass(frozen=True)
@@ -22,58 +26,92 @@ class Config:
     """Instruct a trained pick-and-place policy with a sentence."""
 
     sentence: tyro.conf.Positional[str]
-    """The instruction, e.g. "put the lego inside the blue bowl"."""
-    policy: Path = Path("checkpoints/policy/object-oracle-seed0")
-    """A policy folder written by `narrated train-policy`."""
+    """The instruction, e.g. "put the lego inside the blue bowl" or "place the duck to the left of the book"."""
+    policy: Path | None = None
+    """A policy folder written by `narrated train-policy`; None: the six-relation policy shipped in the package."""
     video: Path | None = None
     """Write an mp4 of the rollout here."""
     seed: int = 0
-    """Layout seed (the container's position and yaw); test-range seeds."""
+    """Layout seed (where the reference stands and its yaw); test-range seeds."""
     detector: bool = True
     """Also ask the reward detector whether the goal was achieved."""
 
 
-def task_from_sentence(sentence: str):
+def _supported(relation: str) -> tuple[set[str], set[str]]:
+    """(references, subjects) the env has for a relation, over both splits."""
+    from narrated.policy.envs.tasks import RELATION_ASSETS
+
+    references, subjects = set(), set()
+    for split_references, split_subjects in RELATION_ASSETS[relation].values():
+        references |= set(split_references)
+        subjects |= set(split_subjects)
+    return references, subjects
+
+
+def task_from_sentence(sentence: str, relations: tuple[str, ...] | None = None):
     """The env `Task` an instruction names.
 
+    Args:
+        sentence: the instruction.
+        relations: the relations the policy carries out (None: all six).
+
     Raises:
-        InstructionError: unparseable sentence, a relation other than "in", an object the catalogue
-            lacks, or an object that is not a container.
+        InstructionError: unparseable sentence, a relation the policy lacks, an object the catalogue
+            lacks, or objects the task family does not have for that relation; the message lists what is
+            supported.
     """
+    from narrated.goals import RELATIONS
     from narrated.language import ParseError, parse_goal
-    from narrated.policy.envs.place import Task
+    from narrated.policy.envs.tasks import Task
     from narrated.sim.assets import color_in, lookup
 
     try:
         goal = parse_goal(sentence)
     except ParseError as error:
-        raise InstructionError(str(error)) from error
-    if goal.relation != "in":
-        raise InstructionError(f"this policy puts objects inside containers; {sentence!r} asks for "
-                               f"{goal.relation!r}, which is not supported")
-    subject, container = lookup(goal.subject), lookup(goal.object)
-    for phrase, spec in ((goal.subject, subject), (goal.object, container)):
-        if spec is None:
-            from narrated.sim.assets import catalogue
+        raise InstructionError(f"{error}; supported relations: {', '.join(RELATIONS)}") from error
+    relations = relations or RELATIONS
+    if goal.relation not in relations:
+        raise InstructionError(f"this policy carries out {', '.join(repr(r) for r in relations)}; {sentence!r} asks "
+                               f"for {goal.relation!r}: use the default six-relation policy (no --policy)")
+    references, subjects = _supported(goal.relation)
+    subject, reference = lookup(goal.subject), lookup(goal.object)
+    for phrase, spec, allowed, role in ((goal.subject, subject, subjects, "subject"),
+                                        (goal.object, reference, references, "reference")):
+        if spec is None or spec.name not in allowed:
+            what = (f"no object called {phrase!r} in the catalogue" if spec is None
+                    else f"the robot cannot use {spec.name!r} as the {role} of {goal.relation!r}")
+            known = ", ".join(sorted(allowed))
+            raise InstructionError(f"{what}; {role}s for {goal.relation!r}: {known}")
+    if subject.name == reference.name:
+        raise InstructionError(f"the subject and the reference are both a {subject.name}; name two different objects")
+    return Task(subject.name, reference.name, color_in(goal.object) or reference.default_color,
+                color_in(goal.subject), relation=goal.relation)
 
-            known = ", ".join(a.name for a in catalogue())
-            raise InstructionError(f"no object called {phrase!r} in the catalogue; known objects: {known}")
-    if not container.is_container:
-        raise InstructionError(f"{goal.object!r} is not a container; containers: box, bowl, tray, basket")
-    if subject.is_container:
-        raise InstructionError(f"{goal.subject!r} is a container; the robot holds objects, not containers")
-    return Task(subject.name, container.name, color_in(goal.object) or container.default_color,
-                color_in(goal.subject))
+
+def load(path: Path | None):
+    """The policy at `path` (the shipped default if None), or an `InstructionError` that says how to get one."""
+    from narrated.policy.checkpoint import load_policy
+
+    path = DEFAULT_POLICY if path is None else Path(path)
+    if not (path / "config.json").exists():
+        if path == DEFAULT_POLICY:
+            raise InstructionError(f"the shipped policy is missing from {path}; reinstall narrated or pass --policy "
+                                   "DIR (train one with `narrated train-policy --task relations`)")
+        raise InstructionError(f"{path} is not a policy folder (no config.json); pass a folder written by "
+                               "`narrated train-policy`, or leave --policy out to use the shipped policy")
+    try:
+        return load_policy(path)
+    except (ValueError, KeyError, OSError, RuntimeError) as error:
+        raise InstructionError(f"cannot load the policy in {path}: {str(error).splitlines()[0]}") from error
 
 
 def instruct(config: Config, scorer=None) -> dict:
     """Run the policy once on the instruction; returns success (rule), the detector's verdict and the frames."""
-    from narrated.policy.checkpoint import load_policy
     from narrated.policy.envs.place import TEST_SEED_START, PlaceObjectEnv
 
-    task = task_from_sentence(config.sentence)
-    policy = load_policy(config.policy)
-    env = PlaceObjectEnv(obs_mode=policy.obs_mode, task=task, render_mode="rgb_array")
+    policy = load(config.policy)
+    task = task_from_sentence(config.sentence, policy.relations)
+    env = PlaceObjectEnv(obs_mode=policy.obs_mode, task=task, render_mode="rgb_array", **policy.env_kwargs())
     try:
         observation, _ = env.reset(seed=TEST_SEED_START + config.seed)
         frames, actions, terminated = [env.render()], [], False

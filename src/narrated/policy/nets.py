@@ -50,15 +50,17 @@ class RGBPolicyNet(BaseFeaturesExtractor):
         with torch.no_grad():
             side = image.shape[1]
             flat = self.convs(torch.zeros(1, channels, side, side)).shape[1]
-        steps = int(observation_space["step"].shape[0])
-        self.fc = nn.Sequential(nn.Linear(flat + steps, fc[0]), nn.ReLU(), nn.Linear(fc[0], fc[1]), nn.ReLU())
+        # the step one-hot and, for the six-relation task, the goal features join the image features
+        self.vector_keys = [key for key in ("step", "goal") if key in observation_space.spaces]
+        vectors = sum(int(observation_space[key].shape[0]) for key in self.vector_keys)
+        self.fc = nn.Sequential(nn.Linear(flat + vectors, fc[0]), nn.ReLU(), nn.Linear(fc[0], fc[1]), nn.ReLU())
 
     def forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
         image = observations["rgb"]
         if image.shape[-1] == 3:  # channel-last when used without SB3's VecTransposeImage
             image = image.permute(0, 3, 1, 2)
         # SB3 already scales images to [0, 1] when normalize_images is on (the default).
-        return self.fc(torch.cat([self.convs(image), observations["step"]], dim=1))
+        return self.fc(torch.cat([self.convs(image), *(observations[key] for key in self.vector_keys)], dim=1))
 
 
 def policy_kwargs(obs_mode: str) -> dict:

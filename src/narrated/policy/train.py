@@ -17,6 +17,11 @@ from narrated.errors import ConfigError, check_fields, validate_on_init
 class Config:
     """Train an instructable pick-and-place policy with DQN."""
 
+    task: Literal["in", "relations"] = "in"
+    """The task: "in" (narrated/PlaceObject-v0, the paper's) or "relations" (narrated/PlaceRelation-v0: all six
+    relations, the relation told in the observation; one policy for all)."""
+    relation_weights: tuple[float, ...] | None = None
+    """--task relations: sampling weights of in, on, behind, in front of, left of, right of (None: uniform)."""
     obs: Literal["object", "rgb"] = "object"
     """Observation: the object-factorized state (ObjectPolicyNet) or the 72x72 image (RGBPolicyNet)."""
     reward: Literal["oracle", "learned"] = "oracle"
@@ -90,7 +95,16 @@ class Config:
                               f"(--batch-size {self.batch_size})")
 
     def run_name(self) -> str:
-        return self.name or f"{self.obs}-{self.reward}{'' if self.shaped else '-binary'}-seed{self.seed}"
+        task = "" if self.task == "in" else "relations-"
+        return self.name or f"{task}{self.obs}-{self.reward}{'' if self.shaped else '-binary'}-seed{self.seed}"
+
+    def env_kwargs(self) -> dict:
+        """The `PlaceObjectEnv` keyword arguments of this run's task (no reward, split or observation)."""
+        if self.task == "in":
+            return {}
+        from narrated.goals import RELATIONS
+
+        return {"relations": RELATIONS, "relation_weights": self.relation_weights}
 
 
 @dataclass
@@ -119,15 +133,16 @@ def make_env_fn(config: Config, split: str = "seen", rank: int = 0):
 
         env = gym.make("narrated/PlaceObject-v0", obs_mode=config.obs, split=split, reward=config.reward,
                        shaped=config.shaped, synthesis_samples=config.synthesis_samples,
-                       shaping_scale=config.shaping_scale)
+                       shaping_scale=config.shaping_scale, **config.env_kwargs())
         env.reset(seed=config.seed * 1000 + rank)
         return Monitor(env, info_keywords=("is_success",))
 
     return make
 
 
-def train(config: Config, scorer=None) -> TrainResult:
-    """Train (or resume) a policy; see `Config`. `scorer` overrides the reward detector (tests)."""
+def train(config: Config, scorer=None, callbacks: list | None = None) -> TrainResult:
+    """Train (or resume) a policy; see `Config`. `scorer` overrides the reward detector (tests); `callbacks`
+    are further SB3 callbacks (e.g. Table 2b's per-relation learning curves)."""
     import time
 
     import torch
@@ -170,11 +185,13 @@ def train(config: Config, scorer=None) -> TrainResult:
             policy_kwargs=policy_kwargs(config.obs), tensorboard_log=str(log_dir), seed=config.seed,
             device="cpu", **config.extra,
         )
-    callbacks, curve = _callbacks(config, out, scorer)
+    callback_list, curve = _callbacks(config, out, scorer)
+    for extra in callbacks or []:
+        callback_list.callbacks.append(extra)
     remaining = max(0, config.timesteps - model.num_timesteps)
-    model.learn(remaining, callback=callbacks, reset_num_timesteps=False, tb_log_name="dqn",
+    model.learn(remaining, callback=callback_list, reset_num_timesteps=False, tb_log_name="dqn",
                 progress_bar=config.progress)
-    save_policy(model, out, config.obs, _jsonable(config))
+    save_policy(model, out, config.obs, _jsonable(config), task=config.task)
     env.close()
     return TrainResult(out, curve, time.time() - start)
 
@@ -186,7 +203,8 @@ def _with_scorer(config: Config, scorer):
         from narrated.policy.envs.place import PlaceObjectEnv
 
         env = PlaceObjectEnv(obs_mode=config.obs, reward=config.reward, shaped=config.shaped, scorer=scorer,
-                             synthesis_samples=config.synthesis_samples, shaping_scale=config.shaping_scale)
+                             synthesis_samples=config.synthesis_samples, shaping_scale=config.shaping_scale,
+                             **config.env_kwargs())
         env.reset(seed=config.seed * 1000)
         return Monitor(env, info_keywords=("is_success",))
 
@@ -205,7 +223,7 @@ def _callbacks(config: Config, out: Path, scorer):
         """Test success vs training episodes, every `eval_every` action selections; logged to TensorBoard."""
 
         def _on_training_start(self) -> None:
-            self.env = PlaceObjectEnv(obs_mode=config.obs, split="seen")  # success by the rule only
+            self.env = PlaceObjectEnv(obs_mode=config.obs, split="seen", **config.env_kwargs())  # the rule only
             self.logger.record("hparams/config", str(_jsonable(config)))
 
         def _on_step(self) -> bool:

@@ -1,0 +1,245 @@
+"""Table 2b: one ObjectPolicyNet for all six relations, success per relation, seen / unseen, R_gt and R_d.
+
+``narrated benchmark policies --task relations`` trains, for each seed and reward, one policy on
+``narrated/PlaceRelation-v0`` (`run_relations`), evaluates it by the ground-truth rule on
+`test_episodes` test episodes per relation and split (each relation's own test layouts: the env
+restricted to that relation, the one-hot unchanged), and, beside it, the "in" specialist
+(``PlaceObject-v0``, the same settings at its own budget) on its own test episodes, drawn from the same
+distribution of "in" layouts. Writes ``table2b.csv`` (one row per run and relation, appended as runs
+finish), ``table2b.md`` and ``learning_curves_relations.png`` (test success per relation during training).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from narrated.goals import RELATIONS
+
+SPLITS = ("seen", "unseen")
+
+
+@dataclass(frozen=True)
+class RelationRun:
+    """One trained policy's measured success.
+
+    Attributes:
+        policy: "multi" (all six relations) or "specialist" (the "in" task only).
+        reward: "oracle" (R_gt) or "learned" (R_d).
+        seed: training seed.
+        timesteps: action selections trained.
+        success: {(relation, split): success rate by the rule}.
+        curve: {relation: [(training episodes, seen success)]}, the learning curve.
+        train_s: training wall time (s).
+        policy_dir: where the policy was saved.
+    """
+
+    policy: str
+    reward: str
+    seed: int
+    timesteps: int
+    success: dict
+    curve: dict = field(default_factory=dict)
+    train_s: float = 0.0
+    policy_dir: str = ""
+
+
+def evaluate_relations(act, obs_mode: str, episodes: int, relations=RELATIONS, seed_start: int | None = None) -> dict:
+    """{(relation, split): success by the rule} of a six-relation policy, `episodes` test episodes each."""
+    from narrated.policy.envs.place import TEST_SEED_START, PlaceObjectEnv
+    from narrated.policy.evaluate import evaluate
+
+    success = {}
+    for relation in relations:
+        for split in SPLITS:
+            env = PlaceObjectEnv(obs_mode=obs_mode, split=split, relations=(relation,))
+            try:
+                success[relation, split] = evaluate(act, env, episodes, seed_start or TEST_SEED_START)
+            finally:
+                env.close()
+    return success
+
+
+def train_relations(reward: str, seed: int, timesteps: int, output: Path, test_episodes: int, obs: str = "object",
+                    curve_every: int = 0, curve_episodes: int = 30, specialist: bool = False,
+                    **train_overrides) -> RelationRun:
+    """Train and evaluate one run: the six-relation policy, or with `specialist` the "in" task's."""
+    import torch
+
+    from narrated.policy.checkpoint import load_policy
+    from narrated.policy.evaluate import evaluate
+    from narrated.policy.train import Config as TrainConfig
+    from narrated.policy.train import train
+
+    torch.set_num_threads(1)
+    config = TrainConfig(task="in" if specialist else "relations", obs=obs, reward=reward, timesteps=timesteps,
+                         seed=seed, output=Path(output) / "policies", runs_dir=Path(output) / "runs", progress=False,
+                         checkpoint_every=0, **train_overrides)
+    callback = None if specialist or not curve_every else RelationCurve(obs, curve_every, curve_episodes)
+    result = train(config, callbacks=[callback.make()] if callback else None)
+    policy = load_policy(result.policy_dir)
+    if specialist:
+        from narrated.policy.envs.place import PlaceObjectEnv
+
+        success = {}
+        for split in SPLITS:
+            env = PlaceObjectEnv(obs_mode=obs, split=split)
+            success["in", split] = evaluate(policy.act, env, test_episodes)
+            env.close()
+    else:
+        success = evaluate_relations(policy.act, obs, test_episodes)
+    return RelationRun("specialist" if specialist else "multi", reward, seed, timesteps, success,
+                       callback.curve if callback else {}, result.wall_s, str(result.policy_dir))
+
+
+class RelationCurve:
+    """An SB3 callback factory: seen test success per relation every `every` action selections."""
+
+    def __init__(self, obs: str, every: int, episodes: int) -> None:
+        self.obs, self.every, self.episodes = obs, every, episodes
+        self.curve: dict[str, list[tuple[int, float]]] = {r: [] for r in RELATIONS}
+
+    def make(self):
+        from stable_baselines3.common.callbacks import BaseCallback
+
+        from narrated.policy.envs.place import EPISODE_STEPS, TEST_SEED_START
+        from narrated.policy.evaluate import sb3_actor
+
+        outer = self
+
+        class Curve(BaseCallback):
+            def _on_step(self) -> bool:
+                if self.num_timesteps % outer.every < self.training_env.num_envs:
+                    for relation in RELATIONS:
+                        success = evaluate_relations(sb3_actor(self.model), outer.obs, outer.episodes, (relation,),
+                                                     TEST_SEED_START)[relation, "seen"]
+                        outer.curve[relation].append((self.num_timesteps // EPISODE_STEPS, success))
+                        self.logger.record(f"eval/test_success_seen/{relation}", success)
+                return True
+
+        return Curve()
+
+
+def _run_job(args) -> RelationRun | str:
+    import traceback
+
+    try:
+        return train_relations(**args)
+    except Exception:  # noqa: BLE001  (reported by the parent, which keeps the other runs)
+        return traceback.format_exc()
+
+
+def run_table(rewards, seeds, timesteps: int, specialist_timesteps: int, output: Path, test_episodes: int,
+              curve_every: int, curve_episodes: int, workers: int, specialist: bool = True, obs: str = "object",
+              **train_overrides) -> list[RelationRun]:
+    """All of Table 2b's runs (in `workers` processes); prints and writes the table. Failed runs raise at the end."""
+    import multiprocessing
+
+    output = Path(output)
+    output.mkdir(parents=True, exist_ok=True)
+    jobs = [dict(reward=reward, seed=seed, timesteps=timesteps, output=output, test_episodes=test_episodes, obs=obs,
+                 curve_every=curve_every, curve_episodes=curve_episodes, **train_overrides)
+            for reward in rewards for seed in seeds]
+    if specialist:
+        jobs += [dict(reward=reward, seed=seed, timesteps=specialist_timesteps, output=output,
+                      test_episodes=test_episodes, obs=obs, specialist=True, **train_overrides)
+                 for reward in rewards for seed in seeds]
+    started, runs, failures = time.time(), [], []
+    with multiprocessing.get_context("spawn").Pool(workers, maxtasksperchild=1) as pool:
+        for outcome in pool.imap_unordered(_run_job, jobs):
+            if isinstance(outcome, str):
+                failures.append(outcome)
+                print(f"run failed:\n{outcome}", flush=True)
+                continue
+            runs.append(outcome)
+            _append_csv(output / "table2b.csv", outcome)
+            measured = ", ".join(f"{r}/{s} {v:.3f}" for (r, s), v in outcome.success.items())
+            print(f"{outcome.policy} {outcome.reward} seed {outcome.seed}: {measured} ({outcome.train_s:.0f} s)",
+                  flush=True)
+    wall = time.time() - started
+    (output / "table2b.md").write_text(format_table(runs, wall))
+    print(format_table(runs, wall))
+    if curve_every:
+        plot_curves(runs, output / "learning_curves_relations.png")
+    if failures:
+        raise RuntimeError(f"{len(failures)} of {len(jobs)} Table 2b runs failed; their tracebacks are printed above")
+    return runs
+
+
+def _append_csv(path: Path, run: RelationRun) -> None:
+    import csv
+
+    new = not path.exists()
+    with path.open("a", newline="") as handle:
+        writer = csv.writer(handle)
+        if new:
+            writer.writerow(["policy", "reward", "seed", "timesteps", "relation", "split", "success", "train_s"])
+        for (relation, split), value in run.success.items():
+            writer.writerow([run.policy, run.reward, run.seed, run.timesteps, relation, split, value,
+                             round(run.train_s)])
+
+
+def _cell(values: list[float]) -> str:
+    import numpy as np
+
+    if not values:
+        return "-"
+    if len(values) == 1:
+        return f"{values[0]:.3f} (1 seed)"
+    return f"{np.mean(values):.3f} ± {(max(values) - min(values)) / 2:.3f}"
+
+
+def format_table(runs: list[RelationRun], wall_s: float) -> str:
+    """Table 2b as markdown: one row per (policy, reward, split), one column per relation and the average."""
+    import numpy as np
+
+    names = {"oracle": "R_gt", "learned": "R_d"}
+    lines = [f"Table 2b, measured in {wall_s / 60:.1f} min (mean ± half range over seeds; success by the rule)", "",
+             "| policy | split | " + " | ".join(RELATIONS) + " | average | seeds |",
+             "|---" * (len(RELATIONS) + 4) + "|"]
+    for policy in ("multi", "specialist"):
+        for reward in ("oracle", "learned"):
+            group = [r for r in runs if r.policy == policy and r.reward == reward]
+            if not group:
+                continue
+            label = "ObjectPolicyNet, six relations" if policy == "multi" else 'ObjectPolicyNet, "in" specialist'
+            for split in SPLITS:
+                cells = [_cell([r.success[rel, split] for r in group if (rel, split) in r.success])
+                         for rel in RELATIONS]
+                averages = [np.mean([r.success[rel, split] for rel in RELATIONS]) for r in group
+                            if all((rel, split) in r.success for rel in RELATIONS)]
+                lines.append(f"| {label} ({names[reward]}) | {split} | " + " | ".join(cells) +
+                             f" | {_cell(averages)} | {len(group)} |")
+    return "\n".join(lines) + "\n"
+
+
+def plot_curves(runs: list[RelationRun], path: Path) -> None:
+    """Seen test success per relation against training episodes, one panel per reward (mean over seeds)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    rewards = [r for r in ("oracle", "learned") if any(run.reward == r and run.curve for run in runs)]
+    if not rewards:
+        return
+    figure, axes = plt.subplots(1, len(rewards), figsize=(5 * len(rewards), 3.6), squeeze=False)
+    for axis, reward in zip(axes[0], rewards, strict=True):
+        group = [run for run in runs if run.reward == reward and run.curve]
+        for relation in RELATIONS:
+            length = min(len(run.curve[relation]) for run in group)
+            if not length:
+                continue
+            episodes = [p[0] for p in group[0].curve[relation][:length]]
+            success = np.array([[p[1] for p in run.curve[relation][:length]] for run in group]).mean(0)
+            axis.plot(episodes, success, marker="o", label=relation)
+        axis.set_title(f"ObjectPolicyNet, six relations ({'R_gt' if reward == 'oracle' else 'R_d'})")
+        axis.set_xlabel("training episodes")
+        axis.set_ylabel("test success (seen objects)")
+        axis.set_ylim(0, 1.02)
+        axis.legend(fontsize=7)
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
