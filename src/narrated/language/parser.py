@@ -6,8 +6,10 @@ Two backends sit behind `parse`:
   synonym tables of `narrated.language.relations`, and reads noun phrases as runs of content words
   (everything not in the closed classes of `narrated.language.lexicon`). Besides subject–relation–object
   order ("I am placing the can on the book", "the orange should be in the bowl") it knows containment
-  turned around ("the bowl now holds the orange"), possession ("the book has the can on it") and a
-  fronted relation ("into the bowl goes the orange").
+  turned around ("the bowl now holds the orange"), possession ("the book has the can on it"), a
+  fronted relation ("into the bowl goes the orange"), several clauses with a pronoun for the subject
+  ("take the book and put it in the oven"), and relations that only say where the object is now
+  ("slide the block that is on the table into the drawer").
 * ``"spacy"`` reads the same relation phrases, then takes subject and object from a spaCy dependency
   parse (`narrated.language.spacy_backend`); it needs the optional ``spacy`` extra.
 * ``"auto"`` is the rule backend, falling back to spaCy (when installed) on sentences it cannot parse.
