@@ -28,6 +28,7 @@ COMMANDS: dict[str, str] = {
     "ingest": "narrated.demos.ingest",
     "export": "narrated.demos.export",
     "record": "narrated.policy.record",
+    "detect": "narrated.detect.command",
     "reproduce": "narrated.report.reproduce",
 }
 

@@ -66,6 +66,14 @@ class Config:
     """Id of the video in the dataset; defaults to the file name without its suffix."""
     overwrite: bool = False
     """Replace --out if it already holds files."""
+    detector: str | None = None
+    """Fill the frames' boxes with an open-vocabulary detector: "owlv2" or "owlv2:MODEL" (a hub id or a local
+    folder; see `narrated detect`). Default: none, boxes stay empty."""
+    detector_threshold: float = 0.1
+    """With --detector: detections scoring below this are dropped (a frame lacking its subject or object is
+    not used for training)."""
+    detect_stride: int = 5
+    """With --detector: besides each demonstration's first/last --k frames, detect every this-many-th frame."""
 
 
 @dataclass(frozen=True)
@@ -94,6 +102,10 @@ def run(config: Config) -> None:
         f"{summary['cues']} utterances, {summary['demos']} demonstrations, "
         f"{summary['parsed']} parsed into goals, {summary['unparsed']} skipped (unparseable)"
     )
+    if summary.get("detection"):
+        from narrated.detect.command import summary_line
+
+        print(summary_line(summary["detection"]))
 
 
 def ingest(config: Config) -> dict[str, Any]:
@@ -119,12 +131,18 @@ def ingest(config: Config) -> dict[str, Any]:
     video, out = Path(config.video), Path(config.out)
     _check_out(out, config.overwrite)
     info = probe_video(video)
+    detector = _build_detector(config)  # before recognition: missing weights fail fast
     cues = narration_cues(config, video, info)
     vid = plain_name(config.video_id or re.sub(r"[^A-Za-z0-9_.-]+", "_", video.stem), "--video-id")
     out.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.ingest-", dir=out.parent))
     try:
         record = _write_dataset(staging, config, video, vid, info, cues)
+        detection = None
+        if detector is not None:
+            from narrated.detect.video import detect_dataset
+
+            detection = detect_dataset(staging, detector, k=config.k, stride=config.detect_stride)
         from narrated.demos.format import NVDDataset
 
         NVDDataset(staging)  # the folder must open before it takes the real name
@@ -143,7 +161,16 @@ def ingest(config: Config) -> dict[str, Any]:
         "demos": len(demos),
         "parsed": parsed,
         "unparsed": len(demos) - parsed,
+        "detection": detection,
     }
+
+
+def _build_detector(config: Config):
+    if config.detector is None:
+        return None
+    from narrated.detect.owl import build_detector
+
+    return build_detector(config.detector, config.detector_threshold)
 
 
 def probe_video(path: Path) -> VideoInfo:

@@ -2,11 +2,21 @@
 
 ``detect(view) -> list[Detection(label, box, score)]``: `SegmentationDetector` for simulator renders
 (with an optional noise model), `FasterRCNNDetector` for real videos (optional torchvision), and
+`OWLv2Detector` (`narrated.detect.owl`, optional transformers), an open-vocabulary detector asked for
+the narration's phrases, for real footage (`narrated.detect.video` fills an ingested dataset's boxes), and
 `PhraseMatcher` to find the detections an utterance's subject and object refer to.
 """
 
-from narrated.detect.base import Detection, Detector, NoiseModel, SegmentationDetector, detections_from_boxes
+from narrated.detect.base import (
+    Detection,
+    Detector,
+    NoiseModel,
+    SegmentationDetector,
+    detect_goal,
+    detections_from_boxes,
+)
 from narrated.detect.matching import PhraseMatcher, embeddings_available, match_goal, read_phrase
+from narrated.detect.video import matcher_for_dataset
 
 __all__ = [
     "Detection",
@@ -14,8 +24,10 @@ __all__ = [
     "NoiseModel",
     "PhraseMatcher",
     "SegmentationDetector",
+    "detect_goal",
     "detections_from_boxes",
     "embeddings_available",
     "match_goal",
+    "matcher_for_dataset",
     "read_phrase",
 ]

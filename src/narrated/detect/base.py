@@ -114,6 +114,14 @@ class SegmentationDetector:
         return found
 
 
+def detect_goal(detector: Any, view: Any, subject: str, object_: str) -> list[Detection]:
+    """Run `detector` on `view`; an open-vocabulary one (``detector.open_vocabulary``) is asked for the
+    goal's two phrases."""
+    if getattr(detector, "open_vocabulary", False):
+        return detector(view, queries=[subject, object_])
+    return detector(view)
+
+
 def detections_from_boxes(boxes: list[dict[str, Any]]) -> list[Detection]:
     """Detections from a dataset frame's ``boxes`` column (structs with object_id, label, x1..y2).
 
@@ -124,5 +132,6 @@ def detections_from_boxes(boxes: list[dict[str, Any]]) -> list[Detection]:
         box = (float(row["x1"]), float(row["y1"]), float(row["x2"]), float(row["y2"]))
         if not all(math.isfinite(v) for v in box):
             continue
-        found.append(Detection(str(row["label"]), box, float(row.get("score", 1.0) or 1.0), row.get("object_id")))
+        score = row.get("score")
+        found.append(Detection(str(row["label"]), box, 1.0 if score is None else float(score), row.get("object_id")))
     return found

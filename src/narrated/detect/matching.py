@@ -89,6 +89,9 @@ class PhraseMatcher:
         candidates = [d for d in detections if d.score >= self.min_score and d is not exclude]
         if not candidates:
             return None
+        same = [d for d in candidates if " ".join(d.label.lower().split()) == " ".join(phrase.lower().split())]
+        if same:  # an open-vocabulary detector labels its boxes with the phrase it was asked for
+            return max(same, key=lambda d: d.score)
         info = read_phrase(phrase)
         if info.spec is not None:
             scored = []
