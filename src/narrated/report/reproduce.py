@@ -112,7 +112,7 @@ def run(config: Config) -> None:
         # The report is cheap and lives outside its stage folder: always rewrite it.
         force = tuple(dict.fromkeys((*config.force, "report")))
         results = run_pipeline(stages, Path(config.out) / "stages", force=force, on_progress=on_progress,
-                               version=__version__)
+                               version=__version__, anchor=Path(config.out))
     for name, result in results.items():
         state = "cached" if result.cached else "ran"
         console.print(f"{name:<9} {state:>6}  {result.wall_s:7.1f} s")
@@ -136,7 +136,8 @@ def build_stages(config: Config):
     runners = {"data": _data, "rewards": _rewards, "figures": _figures, "policies": _policies, "report": _report}
     depends = {"data": (), "rewards": ("data",), "figures": ("rewards",), "policies": ("rewards",),
                "report": ("data", "rewards", "figures", "policies")}
-    return [Stage(name, runners[name], {**params[name], **shared}, depends[name], estimates[name]) for name in STAGES]
+    return [Stage(name, runners[name], {**params[name], **shared}, depends[name], estimates[name], ("cache",))
+            for name in STAGES]
 
 
 # ---------------------------------------------------------------------------------------------- stages

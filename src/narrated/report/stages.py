@@ -10,12 +10,16 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from narrated.demos.format import atomic_path
+from narrated.errors import ConfigError
 
 
 @dataclass
@@ -45,6 +49,8 @@ class Stage:
         params: JSON-able parameters that decide its output (the cache key).
         depends: names of earlier stages whose results it reads.
         estimate_s: expected wall time, for the time-left display before it has run.
+        locations: names of `params` that say where files are (a cache folder), not what the stage makes:
+            left out of the key, so a copied or moved output folder keeps its cached stages.
     """
 
     name: str
@@ -52,6 +58,7 @@ class Stage:
     params: dict[str, Any] = field(default_factory=dict)
     depends: tuple[str, ...] = ()
     estimate_s: float = 60.0
+    locations: tuple[str, ...] = ()
 
 
 @dataclass
@@ -66,7 +73,8 @@ class StageResult:
 
 def stage_key(stage: Stage, upstream: dict[str, str], version: str) -> str:
     """The cache key of a stage: hash of its parameters, its inputs' keys and the version."""
-    blob = json.dumps({"params": stage.params, "upstream": upstream, "version": version}, sort_keys=True, default=str)
+    params = {k: v for k, v in stage.params.items() if k not in stage.locations}
+    blob = json.dumps({"params": params, "upstream": upstream, "version": version}, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
@@ -76,6 +84,7 @@ def run_pipeline(
     force: tuple[str, ...] = (),
     on_progress: Callable[[str, float, float], None] | None = None,
     version: str = "",
+    anchor: str | Path | None = None,
 ) -> dict[str, StageResult]:
     """Run stages in order under ``root/<name>``, skipping those already done with the same key.
 
@@ -85,13 +94,16 @@ def run_pipeline(
         force: names of stages to redo even if cached.
         on_progress: called as (stage name, fraction of the stage done, estimated seconds left overall).
         version: mixed into every key (e.g. the package version).
+        anchor: the folder that paths in results are stored relative to (default `root`), so that the
+            whole output folder can be copied or moved and its finished stages are still found.
     """
     names = [s.name for s in stages]
     unknown = [f for f in force if f not in names]
     if unknown:
-        raise ValueError(f"--force names unknown stage(s) {', '.join(unknown)}; stages are {', '.join(names)}")
+        raise ConfigError(f"--force names unknown stage(s) {', '.join(unknown)}; stages are {', '.join(names)}")
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
+    anchors = _anchors(Path(anchor) if anchor is not None else root)
     done: dict[str, StageResult] = {}
     remaining = {s.name: s.estimate_s for s in stages}
     for stage in stages:
@@ -103,7 +115,8 @@ def run_pipeline(
         record_path = folder / "stage.json"
         record = _read_record(record_path)
         if record is not None and record.get("key") == key and stage.name not in force:
-            done[stage.name] = StageResult(stage.name, key, record["wall_s"], record["results"], True, folder)
+            results = _relocate(record["results"], {PLACEHOLDER: anchors[0]})
+            done[stage.name] = StageResult(stage.name, key, record["wall_s"], results, True, folder)
             remaining[stage.name] = 0.0
             if on_progress:
                 on_progress(stage.name, 1.0, sum(remaining.values()))
@@ -128,10 +141,35 @@ def run_pipeline(
         wall = time.perf_counter() - start
         remaining[stage.name] = 0.0
         advance(1.0)
-        record_path.write_text(json.dumps({"key": key, "wall_s": wall, "params": stage.params, "results": results},
-                                          indent=2, sort_keys=True, default=str))
+        record = {"key": key, "wall_s": wall, "params": _relocate(stage.params, dict.fromkeys(anchors, PLACEHOLDER)),
+                  "results": _relocate(results, dict.fromkeys(anchors, PLACEHOLDER))}
+        with atomic_path(record_path) as tmp:  # written last, whole: a stage with it has finished
+            tmp.write_text(json.dumps(record, indent=2, sort_keys=True, default=str), encoding="utf-8")
         done[stage.name] = StageResult(stage.name, key, wall, results, False, folder)
     return done
+
+
+#: How a path inside the anchor folder is stored in ``stage.json``.
+PLACEHOLDER = "$OUT"
+
+
+def _anchors(anchor: Path) -> list[str]:
+    """The spellings of the anchor folder that paths may start with: as given, and resolved."""
+    return list(dict.fromkeys([str(anchor), str(anchor.resolve())]))
+
+
+def _relocate(value: Any, prefixes: dict[str, str]) -> Any:
+    """`value` with every string that is, or starts with, a key of `prefixes` + "/" rewritten to its value."""
+    if isinstance(value, str):
+        for old, new in prefixes.items():
+            if value == old or value.startswith(old.rstrip(os.sep) + os.sep):
+                return new + value[len(old.rstrip(os.sep)):]
+        return value
+    if isinstance(value, dict):
+        return {k: _relocate(v, prefixes) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_relocate(v, prefixes) for v in value]
+    return value
 
 
 def _read_record(path: Path) -> dict[str, Any] | None:
