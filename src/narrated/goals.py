@@ -36,6 +36,11 @@ class Goal:
     object: str
 
     def __post_init__(self) -> None:
+        for name in ("subject", "relation", "object"):
+            value = getattr(self, name)
+            if not isinstance(value, str):
+                raise TypeError(f"Goal.{name} must be a str, not {type(value).__name__} ({value!r}); e.g. "
+                                "Goal(subject='duck', relation='in', object='red box')")
         if self.relation not in RELATIONS:
             raise ValueError(
                 f"unsupported relation {self.relation!r}; supported relations are {', '.join(RELATIONS)}"

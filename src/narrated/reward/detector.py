@@ -175,7 +175,10 @@ class RewardDetector:
 
         Raises:
             ObjectNotFoundError: the subject or object is not detected with enough score.
+            TypeError: `view` is a path or file name, or a list of something other than `Detection`s, or
+                `sentence` is neither a string nor a `Goal`.
         """
+        _check_view(view, sentence)
         goal = self.parse(sentence)
         detections = list(view) if isinstance(view, Sequence) else self.detector(view)
         found = match_goal(goal.subject, goal.object, detections, self.matcher)
@@ -218,6 +221,20 @@ class RewardDetector:
             scores = self.model.score_embedded(relation, features[:, :half], features[:, half:])
             thresholds = self.model.threshold(relation)
         return scores.numpy().astype(np.float64), thresholds.numpy().astype(np.float64)
+
+
+def _check_view(view: Any, sentence: Any) -> None:
+    """Refuse, with a clear `TypeError`, the arguments `locate` cannot use."""
+    import os
+
+    if not isinstance(sentence, str | Goal):
+        raise TypeError(f"sentence must be a str or a narrated.Goal, not {type(sentence).__name__}")
+    if isinstance(view, str | bytes | os.PathLike):
+        raise TypeError(f"view must be a rendered view (narrated.sim.View), an image array or a list of Detection, "
+                        f"not the path {view!r}: load the image first")
+    if isinstance(view, Sequence) and not all(isinstance(d, Detection) for d in view):
+        kinds = sorted({type(d).__name__ for d in view if not isinstance(d, Detection)})
+        raise TypeError(f"a list view must hold narrated.detect.Detection objects, not {', '.join(kinds)}")
 
 
 @functools.lru_cache(maxsize=1024)

@@ -57,8 +57,8 @@ def _image_size(image_size) -> tuple[float, float]:
         width, height = (float(v) for v in image_size)
     except (TypeError, ValueError) as error:
         raise BoxError(f"image_size must be (width, height), got {image_size!r}") from error
-    if not (width > 0 and height > 0):
-        raise BoxError(f"image_size must be positive, got {image_size!r}")
+    if not (np.isfinite(width) and np.isfinite(height) and width > 0 and height > 0):
+        raise BoxError(f"image_size must be a finite positive (width, height), got {image_size!r}")
     return width, height
 
 
