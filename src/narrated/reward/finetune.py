@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from narrated.errors import PathError, check_fields, validate_on_init
+from narrated.errors import ConfigError, PathError, check_fields, validate_on_init
 
 
 @dataclass(frozen=True)
@@ -148,11 +148,15 @@ def finetune(config: Config, demos=None, static=None):
     from narrated.reward.train import TrainSettings, train
 
     if config.negatives not in ("hard", "random"):
-        raise ValueError(f"--negatives must be 'hard' or 'random', not {config.negatives!r}")
+        raise ConfigError(f"--negatives must be 'hard' or 'random', not {config.negatives!r}")
     demos = demos if demos is not None else demonstration_examples(config.data, config.k, videos=config.videos,
                                                                     later_negatives=config.later_negatives)
     if demos.segments == 0:
-        raise ValueError(f"{config.data}: no usable demonstration segments (skipped: {demos.skipped})")
+        from narrated.demos.format import DatasetError
+
+        why = ", ".join(f"{n} {reason}" for reason, n in demos.skipped.items()) or "the narration has no utterances"
+        raise DatasetError(f"{config.data}: no usable demonstration segments ({why}); check the narration and "
+                           "the frames' boxes, or use more --videos")
     model, vocab = initial_model(config, demos.sentences)
     with_size = model.config.with_size
     if config.negatives == "hard":
