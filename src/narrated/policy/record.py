@@ -1,7 +1,7 @@
 """`narrated record`: policy rollouts of a narrated Gymnasium env, written as a Minari dataset.
 
-Each episode is one instructed rollout: the env (``gym.make(--env-id)``, ``narrated/PlaceObject-v0`` by
-default, or any registered ``narrated/`` env id) is reset with a test-episode seed (from
+Each episode is one instructed rollout: the env (``gym.make(--env-id)``: any registered ``narrated/`` env
+id; by default the policy's task's, ``narrated/PlaceObject-v0`` or ``narrated/PlaceRelation-v0``) is reset with a test-episode seed (from
 ``TEST_SEED_START`` + ``--seed`` on, so rollouts never replay training layouts) and stepped with the
 greedy actions of ``--policy`` (a `narrated train-policy` checkpoint, `load_policy`) or, with
 ``--random``, with actions drawn from a seeded generator. Minari's `DataCollector` records observations
@@ -22,13 +22,11 @@ import shutil
 import tempfile
 import warnings
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Literal
 
 from narrated.errors import ConfigError, NarratedError
-
-DEFAULT_ENV_ID = "narrated/PlaceObject-v0"
 
 
 class RecordError(NarratedError):
@@ -47,8 +45,9 @@ class Config:
     """A policy checkpoint folder (`narrated train-policy`); give this or --random."""
     random: bool = False
     """Take seeded uniformly random actions instead of a policy's."""
-    env_id: str = DEFAULT_ENV_ID
-    """The Gymnasium env id (any registered narrated/ env)."""
+    env_id: str | None = None
+    """The Gymnasium env id (any registered narrated/ env); None: the policy's task's env
+    (narrated/PlaceRelation-v0 for a --task relations policy), narrated/PlaceObject-v0 with --random."""
     obs: Literal["object", "rgb"] | None = None
     """Observation mode; None: the policy's (object with --random)."""
     split: Literal["seen", "unseen"] = "seen"
@@ -91,8 +90,9 @@ def record(config: Config) -> dict[str, Any]:
     minari = _import_minari()
     out = Path(config.out)
     _check_out(out, config.overwrite)
-    actor, obs_mode = _actor(config)
-    dataset_id = config.dataset_id or default_dataset_id(config.env_id, config.random)
+    actor, obs_mode, env_id = _actor(config)
+    config = replace(config, env_id=env_id)
+    dataset_id = config.dataset_id or default_dataset_id(env_id, config.random)
     out.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.record-", dir=out.parent))
     try:
@@ -187,21 +187,25 @@ def _make_env(config: Config, obs_mode: str):
 
 
 def _actor(config: Config):
-    """(the function from observation to action, the observation mode)."""
+    """(the function from observation to action, the observation mode, the env id)."""
+    from narrated.policy.envs import PLACE_OBJECT_ID, PLACE_RELATION_ID
+
     if config.random:
         import numpy as np
 
         from narrated.policy.envs.place import ACTIONS
 
         rng = np.random.default_rng(config.seed)
-        return (lambda observation: int(rng.integers(len(ACTIONS)))), config.obs or "object"
+        return (lambda observation: int(rng.integers(len(ACTIONS)))), config.obs or "object", \
+            config.env_id or PLACE_OBJECT_ID
     from narrated.policy.checkpoint import load_policy
 
     policy = load_policy(config.policy)
     if config.obs is not None and config.obs != policy.obs_mode:
         raise RecordError(f"--policy {config.policy} takes {policy.obs_mode} observations, not --obs {config.obs}; "
                           "drop --obs or pass a policy trained on it")
-    return _checked(policy, config), policy.obs_mode
+    env_id = config.env_id or (PLACE_OBJECT_ID if getattr(policy, "task", "in") == "in" else PLACE_RELATION_ID)
+    return _checked(policy, config), policy.obs_mode, env_id
 
 
 def _checked(policy, config: Config):
