@@ -13,6 +13,7 @@ import errno
 import importlib
 import io
 import os
+import re
 import sys
 import traceback
 
@@ -118,18 +119,22 @@ def _prepare(config) -> None:
 
 
 def _usage_message(box: str, command: str | None) -> str:
-    """The first line of tyro's boxed usage error, unwrapped, with a pointer to --help."""
-    lines = []
+    """The message of tyro's usage error (a rich box, or plain text where stderr is not a terminal), on one
+    line, with a pointer to --help. The box's title ("Value error") is left out."""
+    parts, current = [], []
     for raw in box.splitlines():
-        text = raw.strip()
-        border = text.startswith(("╭", "╰"))
-        text = text.strip("│").strip()
-        if border or not text or set(text) <= set("─━-"):
-            if lines:
-                break
+        text = raw.strip().strip("│|").strip()
+        if not text or set(text) <= set("─━-+╭╮╰╯ ") or text.startswith(("╭", "╰", "+-")):
+            if current:
+                parts.append(" ".join(current))
+            current = []
             continue
-        lines.append(text)
-    message = " ".join(lines) or "invalid command line"
+        current.append(text)
+    if current:
+        parts.append(" ".join(current))
+    if len(parts) > 1 and re.fullmatch(r"[A-Z][a-z]+( [a-z]+){0,3}", parts[0]):  # the title, as plain text
+        parts = parts[1:]
+    message = parts[0] if parts else "invalid command line"
     message = message.replace("Unrecognized options:", "unrecognised option(s):")
     where = f"narrated {command} --help" if command else "narrated --help"
     if command is None and argv_hint(message):
