@@ -78,8 +78,9 @@ def contents(dataset: NVDDataset) -> Contents:
     lacking = []
     if not gripper:
         version = dataset.info.get("format_version")
-        lacking.append(f"gripper_state and gripper_command (dataset format {version}; regenerate with this "
-                       "`narrated generate` for them): no gripper in observation.state and no action")
+        why = (f"dataset format {version}; regenerate with this `narrated generate` for them"
+               if dataset.info.get("has_ground_truth") else "an ingested video records no robot")
+        lacking.append(f"gripper_state and gripper_command ({why}): no gripper in observation.state and no action")
     if "gt_poses" not in names:
         lacking.append("object poses (no simulator ground truth): observation.state has boxes only")
     if slots == 0:
