@@ -34,6 +34,8 @@ def build_tiny_owlv2(folder: Path, seed: int = 0) -> Path:
     with torch.no_grad():  # random box-head weights give degenerate boxes; these give one box per image patch
         model.box_head.dense2.weight.mul_(0.01)
         model.box_head.dense2.bias.zero_()
+        model.class_head.logit_scale.weight.mul_(0.1)  # scores stay well inside (0, 1), never saturate at 1
+        model.class_head.logit_scale.bias.zero_()
     model.save_pretrained(folder)
     processor = Owlv2Processor(image_processor=Owlv2ImageProcessorPil(size={"height": 32, "width": 32}),
                                tokenizer=tokenizer)

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from narrated.detect.base import Detection, SegmentationDetector
+from narrated.detect.base import Detection, SegmentationDetector, detect_goal
 from narrated.detect.matching import PhraseMatcher, match_goal
 from narrated.errors import NarratedError
 from narrated.goals import Goal
@@ -52,8 +52,11 @@ class RewardDetector:
         model: a trained `RelationModule`.
         vocab: its `Vocabulary`.
         config: the checkpoint's config.json content (kept as `self.config`).
-        detector: turns a view into detections (default: `SegmentationDetector`, for simulator views).
-        matcher: matches phrases to detections (default: `PhraseMatcher()`).
+        detector: turns a view into detections (default: `SegmentationDetector`, for simulator views; an
+            open-vocabulary one, e.g. `narrated.detect.owl.OWLv2Detector`, is asked for the goal's phrases, so
+            `score(image_array, sentence)` works on a plain (H, W, 3) image).
+        matcher: matches phrases to detections (default: `PhraseMatcher` accepting the detector's
+            ``min_score``, else 0.5).
         parser: ``"rule"``, ``"spacy"`` or ``"auto"`` (see `narrated.language.parse`).
     """
 
@@ -63,7 +66,7 @@ class RewardDetector:
         self.vocab = vocab
         self.config = config or {}
         self.detector = detector or SegmentationDetector()
-        self.matcher = matcher or PhraseMatcher()
+        self.matcher = matcher or PhraseMatcher(min_score=getattr(self.detector, "min_score", 0.5))
         self.parser = parser
         self.with_size = model.config.with_size
         self._embedding = functools.lru_cache(maxsize=512)(self._embed_uncached)
@@ -180,7 +183,8 @@ class RewardDetector:
         """
         _check_view(view, sentence)
         goal = self.parse(sentence)
-        detections = list(view) if isinstance(view, Sequence) else self.detector(view)
+        detections = list(view) if isinstance(view, Sequence) else detect_goal(self.detector, view, goal.subject,
+                                                                                 goal.object)
         found = match_goal(goal.subject, goal.object, detections, self.matcher)
         if found is None:
             labels = [d.label for d in detections]
@@ -192,12 +196,14 @@ class RewardDetector:
         """The score of a view (a render with its detections) for a sentence.
 
         Args:
-            view: a `narrated.sim.View`, or a list of `Detection`s (then give `image_size`).
+            view: a `narrated.sim.View`, an (H, W, 3) image (with an open-vocabulary detector), or a list of
+                `Detection`s (then give `image_size`).
             sentence: the goal sentence.
-            image_size: (width, height); read from ``view.rgb`` when omitted.
+            image_size: (width, height); read from ``view.rgb`` (or the image) when omitted.
         """
         subject, obj = self.locate(view, sentence)
-        size = image_size or (view.rgb.shape[1], view.rgb.shape[0])
+        rgb = getattr(view, "rgb", view)
+        size = image_size or (rgb.shape[1], rgb.shape[0])
         return self.score_boxes(sentence, subject.box, obj.box, size)
 
     def reward(self, view: Any, sentence: str | Goal, image_size: tuple[int, int] | None = None) -> bool:

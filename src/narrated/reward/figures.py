@@ -104,29 +104,38 @@ def draw_attention(detectors: dict, out: Path, sentences=UNSEEN_SENTENCES) -> Pa
 
 
 def draw_score_over_time(detectors: dict, dataset: Path, out: Path, segments: int = 6) -> Path:
-    """Score minus threshold over the frames of a test video, per segment's utterance."""
+    """Score minus threshold over the frames of a test video, per segment's utterance.
+
+    Frames without detections of the utterance's objects (for an ingested video: those the detector did
+    not run on, or found nothing confident in) are left out; the line joins the frames that have them.
+    """
     from narrated.demos.format import NVDDataset
     from narrated.demos.segment import segment
-    from narrated.detect import detections_from_boxes
-    from narrated.reward.detector import ObjectNotFoundError
+    from narrated.detect import detections_from_boxes, match_goal, matcher_for_dataset
+    from narrated.language import ParseError
 
     plt = _plt()
     data = NVDDataset(dataset)
+    matcher = matcher_for_dataset(data.info)
     video = data.video_ids[0]
     table = data.video_frames(video).select(["frame_index", "boxes"]).to_pylist()
     size = tuple(int(v) for v in data.info.get("image_size", (128, 128)))
     fig, ax = plt.subplots(figsize=(10, 3))
-    for seg in segment(data.narration(video), len(table), data.fps)[:segments]:
-        frames = range(seg.start_frame, seg.end_frame + 1)
+    segments = segment(data.narration(video), len(table), data.fps)[:segments]
+    for seg in segments:
+        frames = range(seg.start_frame, min(seg.end_frame + 1, len(table)))
+        try:
+            goal = detectors[next(iter(detectors))].parse(seg.utterance)
+        except ParseError:
+            continue
+        found = {f: match_goal(goal.subject, goal.object, detections_from_boxes(table[f]["boxes"]), matcher)
+                 for f in frames}
+        shown = [f for f in frames if found[f] is not None]
         for index, (name, detector) in enumerate(detectors.items()):
-            values = []
-            for frame in frames:
-                try:
-                    score = detector.score(detections_from_boxes(table[frame]["boxes"]), seg.utterance, size)
-                    values.append(score - detector.threshold(seg.utterance))
-                except ObjectNotFoundError:
-                    values.append(np.nan)
-            ax.plot(list(frames), values, color=f"C{index}", label=name if seg.start_frame == 0 else None)
+            values = [detector.score_boxes(seg.utterance, found[f][0].box, found[f][1].box, size)
+                      - detector.threshold(seg.utterance) for f in shown]
+            ax.plot(shown, values, color=f"C{index}", marker="." if len(shown) < len(frames) else None, ms=3,
+                    label=name if seg is segments[0] else None)
         ax.axvline(seg.start_frame, color="grey", lw=0.6)
         ax.text(seg.start_frame + 0.5, ax.get_ylim()[1] if ax.get_ylim()[1] > 0 else 1, seg.utterance[:28],
                 fontsize=5, va="top")
@@ -153,8 +162,10 @@ def test_video(cache: Path) -> Path:
     return out
 
 
-def draw_all(pretrained: Path, finetuned: Path, out: Path, cache: Path = Path("data/cache")) -> list[Path]:
-    """All three figures for a pretrained and a fine-tuned checkpoint."""
+def draw_all(pretrained: Path, finetuned: Path, out: Path, cache: Path = Path("data/cache"),
+             data: Path | None = None) -> list[Path]:
+    """All three figures for a pretrained and a fine-tuned checkpoint (score over time: on the first video
+    of `data` when given, e.g. an ingested one, else on a generated test video)."""
     from narrated.reward.detector import RewardDetector
 
     Path(out).mkdir(parents=True, exist_ok=True)
@@ -162,5 +173,5 @@ def draw_all(pretrained: Path, finetuned: Path, out: Path, cache: Path = Path("d
     return [
         draw_retrieval(detectors, out),
         draw_attention(detectors, out),
-        draw_score_over_time(detectors, test_video(cache), out),
+        draw_score_over_time(detectors, data if data is not None else test_video(cache), out),
     ]

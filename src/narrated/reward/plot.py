@@ -20,6 +20,9 @@ class Config:
     """Folder for retrieval.png, attention.png and score_over_time.png."""
     cache: Path = Path("data/cache")
     """Where the test video is generated and kept."""
+    data: Path | None = None
+    """Draw score_over_time.png on the first video of this dataset instead (e.g. one written by
+    `narrated ingest --detector`)."""
 
     def __post_init__(self) -> None:
         validate_on_init(self)
@@ -34,5 +37,6 @@ def run(config: Config) -> None:
     from narrated.reward.detector import DEFAULT_CHECKPOINT
     from narrated.reward.figures import draw_all
 
-    for path in draw_all(config.pretrained, config.finetuned or DEFAULT_CHECKPOINT, config.out, config.cache):
+    for path in draw_all(config.pretrained, config.finetuned or DEFAULT_CHECKPOINT, config.out, config.cache,
+                         config.data):
         print(path)
