@@ -312,6 +312,12 @@ def run(config: Config) -> None:
     from narrated.policy.checkpoint import load_policy
 
     policy = load_policy(result.policy_dir)
+    if config.task == "relations":
+        from narrated.policy.table2b import evaluate_relations
+
+        for (relation, split), success in evaluate_relations(policy.act, config.obs, 30).items():
+            print(f"test success ({relation}, {split}, 30 episodes): {success:.2f}")
+        return
     for split in ("seen", "unseen"):
         env = PlaceObjectEnv(obs_mode=config.obs, split=split)
         print(f"test success ({split}, 50 episodes): {evaluate(policy.act, env, 50):.2f}")
