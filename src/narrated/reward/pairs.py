@@ -77,7 +77,8 @@ def demonstration_examples(dataset_path: str | Path, k: int = 3, matcher=None, v
     Args:
         dataset_path: a dataset folder (`narrated generate` or `narrated ingest`).
         k: frames at each end of a segment (negatives first, positives last).
-        matcher: a `PhraseMatcher` (default: catalogue names, then embeddings when installed).
+        matcher: a `PhraseMatcher` (default: catalogue names, then embeddings when installed; minimum score
+            the threshold of the detector that filled the boxes, `narrated.detect.matcher_for_dataset`).
         videos: use only the first this many videos (None: all).
         later_negatives: also this many negatives per segment from later frames that are not its last
             (`later_negative_frames`; a variant -- the paper uses only the first frames).
@@ -87,11 +88,11 @@ def demonstration_examples(dataset_path: str | Path, k: int = 3, matcher=None, v
     """
     from narrated.demos.format import NVDDataset
     from narrated.demos.segment import segment
-    from narrated.detect import PhraseMatcher, detections_from_boxes, match_goal
+    from narrated.detect import detections_from_boxes, match_goal, matcher_for_dataset
     from narrated.language import ParseError, parse_goal
 
     dataset = NVDDataset(dataset_path)
-    matcher = matcher or PhraseMatcher()
+    matcher = matcher or matcher_for_dataset(dataset.info)  # accepts what the dataset's detector kept
     image_size = tuple(int(v) for v in dataset.info.get("image_size", (128, 128)))
     positive_rows, negative_rows, positive_segment, negative_segment = [], [], [], []
     skipped: dict[str, int] = {}
