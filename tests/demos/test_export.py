@@ -176,3 +176,12 @@ def test_bad_lerobot_input_is_one_line(exported, tmp_path, damage, message):
         ingest(IngestConfig(video=str(folder), out=tmp_path / "nvd"))
     assert "\n" not in str(caught.value) and isinstance(caught.value, DatasetError)
     assert not (tmp_path / "nvd").exists() and not list(tmp_path.glob(".nvd.*"))
+
+
+def test_wrong_kind_of_folder_is_named(exported, tmp_path):
+    source, out, _ = exported
+    with pytest.raises(LeRobotError, match="is a LeRobot dataset already; .*narrated ingest"):
+        export(ExportConfig(data=out, out=tmp_path / "x"))
+    with pytest.raises(LeRobotError, match="is a narrated dataset, not a LeRobot one"):
+        ingest(IngestConfig(video=str(source), out=tmp_path / "y"))
+    assert list(tmp_path.iterdir()) == []

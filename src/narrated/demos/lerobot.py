@@ -415,6 +415,7 @@ def export_lerobot(data: Path, out: Path, overwrite: bool = False) -> dict[str, 
     """
     from narrated.demos.ingest import _check_out, _move_into_place
 
+    _refuse_lerobot_source(Path(data))
     dataset = NVDDataset(data)
     out = Path(out)
     _check_out(out, overwrite)
@@ -428,6 +429,17 @@ def export_lerobot(data: Path, out: Path, overwrite: bool = False) -> dict[str, 
         if staging.exists():
             shutil.rmtree(staging)
     return {**summary, "out": out}
+
+
+def _refuse_lerobot_source(data: Path) -> None:
+    """A LeRobot folder given as --data gets told how to bring it in, not a format-version error."""
+    try:
+        info = json.loads((data / "meta" / "info.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return  # NVDDataset says what is wrong
+    if isinstance(info, dict) and "codebase_version" in info:
+        raise LeRobotError(f"--data {data} is a LeRobot dataset already; to use it here, make it a narrated "
+                           "dataset with `narrated ingest FOLDER --out DIR`")
 
 
 # ---------------------------------------------------------------------------------------------- reading
@@ -492,8 +504,12 @@ def read_lerobot(path: str | Path) -> LeRobotFolder:
     except (json.JSONDecodeError, UnicodeDecodeError) as error:
         raise LeRobotError(f"{info_path} is not valid JSON ({error}); re-export the dataset") from error
     version = info.get("codebase_version")
+    if version is None:
+        what = "a narrated dataset, not a LeRobot one" if "format_version" in info else "not a LeRobot dataset"
+        raise LeRobotError(f"{root} is {what} (meta/info.json has no codebase_version); give ingest a video file "
+                           "or a LeRobot v3.0 folder")
     if version != CODEBASE_VERSION:
-        raise LeRobotError(f"{root} is a LeRobot {version or 'unversioned'} dataset; narrated reads LeRobot "
+        raise LeRobotError(f"{root} is a LeRobot {version} dataset; narrated reads LeRobot "
                            f"{CODEBASE_VERSION}: convert it first (lerobot's convert_dataset_v21_to_v30)")
     videos = [k for k, v in (info.get("features") or {}).items() if v.get("dtype") == "video"]
     if not videos:
