@@ -272,7 +272,8 @@ def read_video_frames(path: str | os.PathLike, fps: float | None = None) -> Iter
     try:
         meta = next(reader)
     except (RuntimeError, StopIteration, OSError) as error:
-        raise DatasetError(f"{path}: the video cannot be decoded ({error}); regenerate or re-ingest it") from error
+        raise DatasetError(f"{path}: the video cannot be decoded ({_last_line(error)}); regenerate or re-ingest it"
+                           ) from error
     width, height = meta["size"]
     if fps is not None and meta.get("fps") and abs(float(meta["fps"]) - fps) > 0.01 * fps:
         reader.close()
@@ -282,9 +283,15 @@ def read_video_frames(path: str | os.PathLike, fps: float | None = None) -> Iter
         for raw in reader:
             yield np.frombuffer(raw, dtype=np.uint8).reshape(height, width, 3)
     except RuntimeError as error:
-        raise DatasetError(f"{path}: the video is corrupt ({error}); regenerate or re-ingest it") from error
+        raise DatasetError(f"{path}: the video is corrupt ({_last_line(error)}); regenerate or re-ingest it") from error
     finally:
         reader.close()
+
+
+def _last_line(error: BaseException) -> str:
+    """The last non-empty line of an error's message (ffmpeg's own output comes before its verdict)."""
+    lines = [line.strip() for line in str(error).splitlines() if line.strip()]
+    return lines[-1] if lines else type(error).__name__
 
 
 class NVDDataset:
