@@ -135,3 +135,26 @@ def test_wrong_relations_are_clear_errors():
             env.step(7)
         finally:
             env.close()
+
+
+def test_embedding_goal_encoding_reads_the_instruction(tmp_path):
+    from narrated.policy.checkpoint import load_policy
+    from narrated.policy.train import Config, train
+
+    env = PlaceObjectEnv(relations=RELATIONS, goal_encoding="embedding")
+    layout = ObjectLayout(env.goal_features)
+    first, info = env.reset(seed=TEST_SEED_START)
+    again, _ = env.reset(seed=TEST_SEED_START)
+    np.testing.assert_array_equal(first, again)  # the narrated training instruction is seeded by the episode
+    told = PlaceObjectEnv(relations=RELATIONS, goal_encoding="embedding", instruction="put it to the left of the bowl")
+    other, _ = told.reset(seed=TEST_SEED_START)
+    assert not np.allclose(first[layout.goal], other[layout.goal]) and info["instruction"]
+    env.close()
+    told.close()
+    config = Config(task="relations", goal_encoding="embedding", timesteps=40, learning_starts=20, batch_size=16,
+                    buffer_size=200, output=tmp_path / "out", runs_dir=tmp_path / "runs", progress=False,
+                    checkpoint_every=0)
+    policy = load_policy(train(config).policy_dir)
+    assert policy.goal_encoding == "embedding" and policy.env_kwargs()["goal_encoding"] == "embedding"
+    with pytest.raises(ValueError, match="needs relations"):
+        PlaceObjectEnv(goal_encoding="embedding")

@@ -45,6 +45,7 @@ class Policy:
     obs_mode: str
     config: dict
     task: str = "in"
+    goal_encoding: str = "onehot"
 
     @property
     def relations(self) -> tuple[str, ...]:
@@ -57,7 +58,7 @@ class Policy:
         """The `PlaceObjectEnv` keyword arguments that give this policy the observations it was trained on."""
         from narrated.goals import RELATIONS
 
-        return {} if self.task == "in" else {"relations": RELATIONS}
+        return {} if self.task == "in" else {"relations": RELATIONS, "goal_encoding": self.goal_encoding}
 
     def act(self, observation) -> int:
         """The greedy action for one observation."""
@@ -76,8 +77,13 @@ class Policy:
             return int(self.q_net(tensor).argmax(dim=1)[0])
 
 
-def save_policy(model, directory: str | Path, obs_mode: str, config: dict, task: str = "in") -> Path:
-    """Write the model's Q network and its configuration to `directory` (`task`: "in" or "relations")."""
+def save_policy(model, directory: str | Path, obs_mode: str, config: dict, task: str = "in",
+                goal_encoding: str = "onehot", goal_features: int = 0) -> Path:
+    """Write the model's Q network and its configuration to `directory`.
+
+    `task` is "in" or "relations"; a "relations" policy also records how it is told the goal
+    (`goal_encoding`) and the size of that part of its observation (`goal_features`).
+    """
     from safetensors.torch import save_file
 
     from narrated import __version__
@@ -89,7 +95,7 @@ def save_policy(model, directory: str | Path, obs_mode: str, config: dict, task:
     with atomic_path(directory / "model.safetensors") as tmp:
         save_file(state, str(tmp))
     meta = {"format_version": FORMAT_VERSION, "narrated_version": __version__, "obs_mode": obs_mode,
-            "task": task, "config": config}
+            "task": task, "goal_encoding": goal_encoding, "goal_features": goal_features, "config": config}
     with atomic_path(directory / "config.json") as tmp:  # written last: a folder with it is complete
         tmp.write_text(json.dumps(meta, indent=2, default=str), encoding="utf-8")
     return directory
@@ -119,7 +125,9 @@ def load_policy(directory: str | Path) -> Policy:
     if task not in TASKS:
         raise PolicyCheckpointError(f"{directory} is a policy of an unknown task {task!r} (known: "
                                     f"{', '.join(TASKS)}); retrain with `narrated train-policy`")
-    space = observation_space(obs_mode, 0 if task == "in" else len(RELATIONS))
+    goal_encoding = meta.get("goal_encoding", "onehot")
+    goal_features = 0 if task == "in" else int(meta.get("goal_features", len(RELATIONS)))
+    space = observation_space(obs_mode, goal_features)
     if obs_mode == "rgb":  # SB3 trains on channel-first images
         image = space["rgb"]
         space = gym.spaces.Dict({**space.spaces,
@@ -135,7 +143,7 @@ def load_policy(directory: str | Path) -> Policy:
                                     f"network's weights ({_first_line(error)}); retrain with "
                                     "`narrated train-policy`") from error
     q_net.eval()
-    return Policy(q_net, obs_mode, meta.get("config", {}), task)
+    return Policy(q_net, obs_mode, meta.get("config", {}), task, goal_encoding)
 
 
 def _read_meta(directory: Path) -> dict:

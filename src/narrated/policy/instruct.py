@@ -111,7 +111,8 @@ def instruct(config: Config, scorer=None) -> dict:
 
     policy = load(config.policy)
     task = task_from_sentence(config.sentence, policy.relations)
-    env = PlaceObjectEnv(obs_mode=policy.obs_mode, task=task, render_mode="rgb_array", **policy.env_kwargs())
+    env = PlaceObjectEnv(obs_mode=policy.obs_mode, task=task, render_mode="rgb_array", instruction=config.sentence,
+                         **policy.env_kwargs())
     try:
         observation, _ = env.reset(seed=TEST_SEED_START + config.seed)
         frames, actions, terminated = [env.render()], [], False

@@ -22,6 +22,9 @@ class Config:
     relations, the relation told in the observation; one policy for all)."""
     relation_weights: tuple[float, ...] | None = None
     """--task relations: sampling weights of in, on, behind, in front of, left of, right of (None: uniform)."""
+    goal_encoding: Literal["onehot", "embedding"] = "onehot"
+    """--task relations: tell the policy the relation as a one-hot (from the parser) or as the reward detector's
+    relation embedding of the instruction (training instructions narrated by the teacher's templates)."""
     obs: Literal["object", "rgb"] = "object"
     """Observation: the object-factorized state (ObjectPolicyNet) or the 72x72 image (RGBPolicyNet)."""
     reward: Literal["oracle", "learned"] = "oracle"
@@ -95,7 +98,7 @@ class Config:
                               f"(--batch-size {self.batch_size})")
 
     def run_name(self) -> str:
-        task = "" if self.task == "in" else "relations-"
+        task = "" if self.task == "in" else ("relations-" if self.goal_encoding == "onehot" else "relations-emb-")
         return self.name or f"{task}{self.obs}-{self.reward}{'' if self.shaped else '-binary'}-seed{self.seed}"
 
     def env_kwargs(self) -> dict:
@@ -104,7 +107,7 @@ class Config:
             return {}
         from narrated.goals import RELATIONS
 
-        return {"relations": RELATIONS, "relation_weights": self.relation_weights}
+        return {"relations": RELATIONS, "relation_weights": self.relation_weights, "goal_encoding": self.goal_encoding}
 
 
 @dataclass
@@ -191,7 +194,8 @@ def train(config: Config, scorer=None, callbacks: list | None = None) -> TrainRe
     remaining = max(0, config.timesteps - model.num_timesteps)
     model.learn(remaining, callback=callback_list, reset_num_timesteps=False, tb_log_name="dqn",
                 progress_bar=config.progress)
-    save_policy(model, out, config.obs, _jsonable(config), task=config.task)
+    save_policy(model, out, config.obs, _jsonable(config), task=config.task, goal_encoding=config.goal_encoding,
+                goal_features=int(env.get_attr("goal_features")[0]))
     env.close()
     return TrainResult(out, curve, time.time() - start)
 

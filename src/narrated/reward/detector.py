@@ -118,6 +118,14 @@ class RewardDetector:
         """The predicted score threshold of a sentence: reward = score > threshold."""
         return self._embedding(self._text(sentence))[1]
 
+    def relation_embedding(self, sentence: str | Goal) -> np.ndarray:
+        """The relation embedding v_s of a sentence (float32, 2 x BiLSTM hidden): what the relation module reads.
+
+        No parse is needed: the BiLSTM reads the words as they are (policies conditioned on it use this).
+        """
+        text = sentence.sentence() if isinstance(sentence, Goal) else str(sentence)
+        return self._embedding(text)[0].numpy().astype(np.float32)
+
     def attention(self, sentence: str | Goal) -> list[tuple[str, float]]:
         """The BiLSTM attention weight of each word (they sum to 1)."""
         from narrated.language.tokenize import tokenize

@@ -125,6 +125,12 @@ class PlaceObjectEnv(gym.Env):
         relations: None for the "in" task (``PlaceObject-v0``); else the relations episodes are drawn
             from (``PlaceRelation-v0``: all six), the relation one-hot added to the observation.
         relation_weights: sampling weights of `relations` (None: uniform).
+        goal_encoding: how the relation is told ("onehot", or "embedding": the reward detector's relation
+            embedding of the episode's instruction, so paraphrases reach the policy as the BiLSTM reads them).
+        embedder: what embeds instructions for ``goal_encoding="embedding"`` (`relation_embedding(sentence)`);
+            the scorer, or the shipped reward detector, if None.
+        instruction: the sentence to embed for every episode (e.g. the user's); None: each training episode
+            is narrated afresh by the teacher's templates (`narrated.sim.narration`), seeded by the episode.
 
     Attributes:
         frame_hook: None, or a function the env calls with an event name, for recorders (videos):
@@ -149,13 +155,28 @@ class PlaceObjectEnv(gym.Env):
         shaping_scale: float | None = None,
         relations: tuple[str, ...] | None = None,
         relation_weights: tuple[float, ...] | None = None,
+        goal_encoding: str = "onehot",
+        embedder=None,
+        instruction: str | None = None,
     ) -> None:
         from narrated.policy.rewards import make_reward
         from narrated.sim import TabletopScene
 
         self.relations = _check_relations(relations, relation_weights)
         self.relation_weights = None if relation_weights is None else tuple(float(w) for w in relation_weights)
-        self.goal_features = 0 if self.relations is None else len(RELATIONS)
+        if goal_encoding not in GOAL_ENCODINGS:
+            raise ValueError(f"goal_encoding must be one of {GOAL_ENCODINGS}, got {goal_encoding!r}")
+        if goal_encoding == "embedding" and self.relations is None:
+            raise ValueError("goal_encoding='embedding' tells the relation; it needs relations=")
+        self.goal_encoding, self.instruction = goal_encoding, instruction
+        self.embedder = None
+        if goal_encoding == "embedding":
+            from narrated.policy.rewards import load_detector
+
+            self.embedder = embedder or scorer or load_detector()
+            self.goal_features = len(self.embedder.relation_embedding("the cube is in the box"))
+        else:
+            self.goal_features = 0 if self.relations is None else len(RELATIONS)
         self.observation_space = observation_space(obs_mode, self.goal_features)
         self.action_space = spaces.Discrete(len(ACTIONS))
         if split not in SUBJECTS:
@@ -203,6 +224,7 @@ class PlaceObjectEnv(gym.Env):
             self.episode = sample_relation_episode(episode_seed, self.split, self.relations, self.relation_weights,
                                                    self.task)
         self._layout(self.episode)
+        self._sentence = self._instruction_of(self.episode)
         self.goal_position = self.reward_provider.goal(self.scene, self.episode, self.subject, self.reference)
         self._hold()
         self._t = 0
@@ -341,8 +363,28 @@ class PlaceObjectEnv(gym.Env):
         one_hot[self._t] = 1.0
         return one_hot
 
+    def _instruction_of(self, episode: Episode) -> str:
+        if self.goal_encoding != "embedding":
+            return self.instruction or episode.task.sentence
+        if self.instruction is not None:
+            sentence = self.instruction
+        else:
+            from narrated.sim.assets import asset
+            from narrated.sim.narration import narrate
+
+            task = episode.task
+            subject = asset(task.subject)
+            sentence = narrate(task.relation, (subject, task.subject_color or subject.default_color),
+                               (asset(task.reference), task.reference_color), np.random.default_rng([episode.seed, 8]))
+        self._goal_vector = np.clip(self.embedder.relation_embedding(sentence), -1.0, 1.0).astype(np.float32)
+        return sentence
+
     def _goal_features(self) -> list[np.ndarray]:
-        return [] if self.relations is None else [relation_one_hot(self.episode.task.relation)]
+        if self.relations is None:
+            return []
+        if self.goal_encoding == "embedding":
+            return [self._goal_vector]
+        return [relation_one_hot(self.episode.task.relation)]
 
     def _get_obs(self):
         if self.obs_mode == "rgb":
@@ -371,6 +413,7 @@ class PlaceObjectEnv(gym.Env):
             "episode_seed": self.episode.seed,
             "sentence": self.episode.task.sentence,
             "relation": self.episode.task.relation,
+            "instruction": self._sentence,
             "step": self._t,
             "goal_position": self.goal_position.copy(),
         }
