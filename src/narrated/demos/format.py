@@ -184,7 +184,8 @@ def verify_video(path: str | os.PathLike, n_frames: int, size: tuple[int, int] |
         reader.close()
         count, _ = imageio_ffmpeg.count_frames_and_secs(str(path))
     except (RuntimeError, StopIteration, OSError) as error:
-        raise VideoError(f"{name or path}: the encoded video cannot be decoded ({error}); nothing was kept") from error
+        raise VideoError(f"{name or path}: the encoded video cannot be decoded ({_last_line(error)}); nothing was "
+                         "kept (frames must be (H, W, 3) uint8 with even H and W)") from error
     if count != n_frames or (size is not None and tuple(meta["size"]) != tuple(size)):
         raise VideoError(f"{name or path}: the encoded video has {count} frames of {meta['size']}, not {n_frames} "
                          f"of {size}; nothing was kept (check free disk space and run again)")

@@ -1,0 +1,240 @@
+"""Faults of the environment (full or read-only disk, permissions), the public API's argument checks, and the
+state the commands leave behind (atomic resume files, stage caches that survive a copy, a refused re-run)."""
+
+from __future__ import annotations
+
+import errno
+import json
+import math
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from reliability_harness import assert_nothing_half_written, assert_one_line_error
+
+# ------------------------------------------------------------------------------ OS errors through the CLI
+
+OS_FAULTS = {
+    "disk-full": (errno.ENOSPC, "No space left on device; the disk is full"),
+    "read-only": (errno.EROFS, "Read-only file system; the file system is read-only"),
+    "permission": (errno.EACCES, "Permission denied; permission denied"),
+    "not-a-folder": (errno.ENOTDIR, "Not a directory; a part of that path is a file"),
+    "quota": (errno.EDQUOT, "the disk quota is used up"),
+}
+
+
+@pytest.mark.parametrize("fault", OS_FAULTS)
+def test_os_errors_while_writing_are_one_line_and_leave_no_temp_files(fault, cli, paths, tmp_path, monkeypatch):
+    number, message = OS_FAULTS[fault]
+    real_replace = os.replace
+
+    def failing_replace(source, target, *args, **kwargs):
+        if str(target).endswith(".vtt"):
+            raise OSError(number, os.strerror(number), str(target))
+        return real_replace(source, target, *args, **kwargs)
+
+    monkeypatch.setattr(os, "replace", failing_replace)
+    outcome = cli(["ingest", paths["video"], "--transcript", paths["vtt"], "--out", "ing"])
+    assert_one_line_error(outcome, "ingest", 1, message)
+    assert not (tmp_path / "work" / "ing").exists()
+    assert_nothing_half_written(tmp_path)
+
+
+def test_keyboard_interrupt_is_one_line(cli, monkeypatch):
+    import narrated.demos.generate as generate
+
+    def interrupted(config, progress=True):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(generate, "generate_dataset", interrupted)
+    outcome = cli(["generate", "--out", "ds", "--videos", "1"])
+    assert_one_line_error(outcome, "generate", 130, "interrupted; run the same command again")
+
+
+def test_a_full_disk_under_ffmpeg_is_reported_as_a_full_disk(tmp_path, monkeypatch):
+    import narrated.demos.format as fmt
+
+    usage = shutil.disk_usage(tmp_path)
+    monkeypatch.setattr(shutil, "disk_usage", lambda path: usage._replace(free=0))
+    with pytest.raises(OSError) as error:
+        fmt._encoder_failed(tmp_path / "v.mp4", tmp_path / "tmp.mp4", BrokenPipeError(32, "Broken pipe"))
+    assert error.value.errno == errno.ENOSPC
+
+
+def test_a_video_that_does_not_encode_never_takes_its_name(tmp_path):
+    from narrated.demos.format import VideoError, write_video
+
+    with pytest.raises(VideoError, match="nothing was kept") as error:
+        write_video(tmp_path / "v.mp4", [np.zeros((33, 33, 3), np.uint8)] * 3, 10.0)  # odd: x264 refuses it
+    assert "\n" not in str(error.value)
+    assert not (tmp_path / "v.mp4").exists()
+    assert_nothing_half_written(tmp_path)
+
+
+# ------------------------------------------------------------------------------ API argument checks
+
+
+@pytest.mark.parametrize(("args", "error", "message"), [
+    ((None, "in", "box"), TypeError, "Goal.subject must be a str"),
+    (("duck", 3, "box"), TypeError, "Goal.relation must be a str"),
+    (("duck", "in", ["box"]), TypeError, "Goal.object must be a str"),
+    (("duck", "under", "box"), ValueError, "unsupported relation 'under'"),
+    (("", "in", "box"), ValueError, "non-empty subject"),
+], ids=["subject-none", "relation-int", "object-list", "relation-unknown", "subject-empty"])
+def test_goal_checks_its_fields(args, error, message):
+    from narrated.goals import Goal
+
+    with pytest.raises(error, match=message):
+        Goal(*args)
+
+
+@pytest.fixture(scope="module")
+def detector():
+    from narrated.reward.detector import RewardDetector
+
+    return RewardDetector.load()
+
+
+SENTENCE = "the duck is in the red box"
+
+
+@pytest.mark.parametrize(("call", "error", "message"), [
+    (lambda d: d.score("view.png", SENTENCE), TypeError, "not the path 'view.png'"),
+    (lambda d: d.score(Path("view.png"), SENTENCE), TypeError, "not the path"),
+    (lambda d: d.score([1, 2], SENTENCE, image_size=(64, 64)), TypeError, "Detection objects, not int"),
+    (lambda d: d.reward([], 42, image_size=(64, 64)), TypeError, "sentence must be a str or a narrated.Goal"),
+    (lambda d: d.score_boxes(SENTENCE, (1, 1, 5, 5), (2, 2, 9, 9), (math.inf, 64)), ValueError, "finite positive"),
+    (lambda d: d.score_boxes(SENTENCE, (1, 1, 5, 5), (2, 2, 9, 9), (0, 64)), ValueError, "finite positive"),
+    (lambda d: d.score_boxes(SENTENCE, (1, 1, 5, 5), (2, 2, 9, 9), "64x64"), ValueError, "image_size must be"),
+    (lambda d: d.score_boxes(SENTENCE, (1, 1, math.nan, 5), (2, 2, 9, 9), (64, 64)), ValueError, "NaN or infinity"),
+    (lambda d: d.score_boxes(SENTENCE, (5, 5, 1, 1), (2, 2, 9, 9), (64, 64)), ValueError, "zero or negative area"),
+    (lambda d: d.score_boxes(SENTENCE, (1, 1, 500, 5), (2, 2, 9, 9), (64, 64)), ValueError, "boxes outside the 64.0x64.0 image"),
+    (lambda d: d.score_boxes("", (1, 1, 5, 5), (2, 2, 9, 9), (64, 64)), ValueError, "cannot parse"),
+], ids=["path-str", "path-obj", "list-of-ints", "sentence-int", "size-inf", "size-zero", "size-text", "box-nan",
+        "box-reversed", "box-outside", "sentence-empty"])
+def test_reward_detector_checks_its_arguments(detector, call, error, message):
+    from narrated.errors import NarratedError
+
+    with pytest.raises(error, match=message) as raised:
+        call(detector)
+    assert "\n" not in str(raised.value)
+    if error is ValueError:
+        assert isinstance(raised.value, NarratedError)  # one line through the CLI, too
+
+
+@pytest.mark.parametrize("action", [7, -1, 2.5, "left", None])
+def test_env_refuses_invalid_actions(action):
+    from narrated.policy.envs.place import PlaceObjectEnv
+
+    env = PlaceObjectEnv(obs_mode="object", split="seen")
+    try:
+        env.reset(seed=0)
+        with pytest.raises(ValueError, match="invalid action"):
+            env.step(action)
+    finally:
+        env.close()
+
+
+def test_word_times_are_checked():
+    from narrated.demos.transcripts import TranscriptError, parse_word_json
+
+    def words(*items):
+        return json.dumps({"words": [{"word": w, "start": s, "end": e} for w, s, e in items]})
+
+    for text, message in [
+        (words(("put", 0.0, 0.2), ("it", -1.0, 0.4)), "times must be finite and at least 0 s"),
+        (words(("put", 0.0, 0.2), ("it", 0.5, 0.3)), "ends (0.3 s) before it starts"),
+        (words(("put", 1.0, 1.2), ("it", 0.5, 0.7)), "list words in time order"),
+        ('{"words": [{"word": "a", "start": NaN, "end": 1}]}', "times must be finite"),
+    ]:
+        with pytest.raises(TranscriptError, match=message.replace("(", r"\(").replace(")", r"\)")):
+            parse_word_json(text)
+
+
+# ------------------------------------------------------------------------------ checkpoints and state
+
+
+def test_a_reward_checkpoint_is_not_a_policy(tmp_path):
+    from narrated.policy.checkpoint import PolicyCheckpointError, load_policy
+    from narrated.reward.detector import DEFAULT_CHECKPOINT
+
+    with pytest.raises(PolicyCheckpointError, match="is not a policy checkpoint"):
+        load_policy(DEFAULT_CHECKPOINT)
+    with pytest.raises(PolicyCheckpointError, match="no config.json"):
+        load_policy(tmp_path)
+    (tmp_path / "config.json").write_text("{not json")
+    with pytest.raises(PolicyCheckpointError, match="not valid JSON"):
+        load_policy(tmp_path)
+
+
+def test_resume_uses_the_last_complete_checkpoint_and_drops_partial_ones(tmp_path):
+    from narrated.policy.train import resume_folder
+
+    assert resume_folder(tmp_path) is None
+    (tmp_path / ".resume.partial-abc").mkdir()
+    (tmp_path / ".resume.partial-abc" / "model.zip").write_bytes(b"half")
+    old = tmp_path / ".resume.old"
+    old.mkdir()
+    (old / "model.zip").write_bytes(b"complete")
+    assert resume_folder(tmp_path) == old  # a kill between the two renames of save_resume
+    assert not (tmp_path / ".resume.partial-abc").exists()
+    (tmp_path / "resume").mkdir()
+    (tmp_path / "resume" / "model.zip").write_bytes(b"newer")
+    assert resume_folder(tmp_path) == tmp_path / "resume"
+
+
+def test_a_corrupt_resume_checkpoint_is_refused(tmp_path):
+    from narrated.policy.checkpoint import PolicyCheckpointError
+    from narrated.policy.train import load_resume
+
+    (tmp_path / "model.zip").write_bytes(b"")
+    with pytest.raises(PolicyCheckpointError, match="delete .* to train from the start"):
+        load_resume(tmp_path, env=None, tensorboard_log=str(tmp_path / "tb"))
+
+
+def test_generate_refuses_other_settings_on_an_existing_dataset(tmp_path):
+    from narrated.demos.generate import Config, claim_folder
+    from narrated.errors import PathError
+
+    root = tmp_path / "ds"
+    claim_folder(root, Config(out=root, image_size=64, fps=10.0))
+    claim_folder(root, Config(out=root, image_size=64, fps=10.0, videos=30))  # more videos: a resume
+    with pytest.raises(PathError, match=r"--image-size 64 -> 128, --fps 10.0 -> 5.0.*--overwrite"):
+        claim_folder(root, Config(out=root, image_size=128, fps=5.0))
+    (root / "videos").mkdir()
+    claim_folder(root, Config(out=root, image_size=128, fps=5.0, overwrite=True))
+    assert not (root / "videos").exists()
+    assert json.loads((root / "meta" / "settings.json").read_text())["image_size"] == 128
+
+
+def test_stage_cache_survives_copying_the_output_folder(tmp_path):
+    from narrated.report.stages import Stage, run_pipeline
+
+    calls = []
+
+    def stages(out: Path):
+        def data(ctx):
+            calls.append("data")
+            (Path(ctx.params["cache"]) / "d.txt").parent.mkdir(parents=True, exist_ok=True)
+            (Path(ctx.params["cache"]) / "d.txt").write_text("data")
+            return {"file": str(Path(ctx.params["cache"]) / "d.txt"), "own": str(ctx.folder / "x")}
+
+        def use(ctx):
+            calls.append("use")
+            return {"read": Path(ctx.inputs["data"]["file"]).read_text()}
+
+        shared = {"cache": str(out / "cache")}
+        return [Stage("data", data, {"n": 1, **shared}, locations=("cache",)),
+                Stage("use", use, dict(shared), depends=("data",), locations=("cache",))]
+
+    first = tmp_path / "first"
+    run_pipeline(stages(first), first / "stages", anchor=first)
+    copy = tmp_path / "elsewhere" / "copy"
+    shutil.copytree(first, copy)
+    shutil.rmtree(first)
+    results = run_pipeline(stages(copy), copy / "stages", anchor=copy)
+    assert calls == ["data", "use"]
+    assert all(r.cached for r in results.values())
+    assert results["data"].results["file"] == str(copy / "cache" / "d.txt")
