@@ -116,3 +116,35 @@ def test_relative_model_saves_and_loads(tmp_path):
     assert loaded.config.relative
     args = (torch.tensor([[2, 3, 4]]), torch.tensor([3]), torch.rand(1, 7), torch.rand(1, 7))
     torch.testing.assert_close(model(*args), loaded(*args))
+
+
+def test_containment_features_saturate_away_from_the_object():
+    from narrated.reward.model import CONTAINMENT_FEATURES, containment_features
+
+    size = (128, 128)
+    obj = spatial_features([[40, 60, 80, 75]], size)
+    inside = spatial_features([[52, 61, 64, 74]], size)
+    above_near = spatial_features([[52, 40, 64, 56]], size)
+    above_far = spatial_features([[52, 10, 64, 26]], size)
+    above_farther = spatial_features([[52, 0, 64, 16]], size)
+    subjects = torch.from_numpy(np.r_[inside, above_near, above_far, above_farther])
+    features = containment_features(subjects, torch.from_numpy(np.repeat(obj, 4, axis=0)))
+    assert features.shape == (4, CONTAINMENT_FEATURES)
+    assert features[0, 0] == pytest.approx(1.0) and features[0, 1] == pytest.approx(1.0)  # fully inside
+    assert features[0, 2] == 0 and features[0, 3] > 0 and features[0, 4] > 0
+    assert features[1, 1] == 0 and 0 < features[1, 2] < features[2, 2]  # above: the gap grows ...
+    torch.testing.assert_close(features[2], features[3])  # ... and saturates: far and farther look alike
+    assert features[:, 4].min() >= -1 and features[:, 2].max() <= 2
+
+
+def test_containment_model_saves_and_loads_and_old_configs_load_without_it(tmp_path):
+    torch.manual_seed(0)
+    model = RelationModule(ModelConfig(20, relative=True, containment=True)).eval()
+    save_checkpoint(tmp_path / "c", model, Vocabulary([f"w{i}" for i in range(18)]), {})
+    loaded, _, _ = load_checkpoint(tmp_path / "c")
+    assert loaded.config.containment
+    args = (torch.tensor([[2, 3, 4]]), torch.tensor([3]), torch.rand(1, 7), torch.rand(1, 7))
+    torch.testing.assert_close(model(*args), loaded(*args))
+    config = ModelConfig(20, relative=True).to_dict()
+    del config["containment"]
+    assert not ModelConfig(**config).containment

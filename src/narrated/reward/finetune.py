@@ -49,12 +49,32 @@ class Config:
     """Also this many negatives per last frame from other demonstrations of the same pair whose narrated
     relation excludes this one (`narrated.reward.pairs.narrated_negative_pairs`; 0: only the first frames,
     as in the paper)."""
+    reference_negatives: int = 0
+    """Also this many negatives per last frame from demonstrations of the same *reference* object with
+    any subject whose narrated relation excludes this one (`narrated_negative_pairs` with
+    ``scope="reference"``): "the lego is behind the bowl" is not "in the bowl", whoever stands there."""
+    any_negatives: int = 0
+    """Also this many from demonstrations of any pair whose narrated relation excludes this one
+    (``scope="any"``)."""
+    mined_negatives: int = 0
+    """Also, each epoch, this many negatives per last frame mined from the same reference object's
+    demonstrations whose narrated relation excludes this one: those the current model scores highest
+    (`narrated.reward.pairs.mined_negative_sampler`)."""
+    shift: float = 0.0
+    """Each epoch, move every configuration's boxes together by up to this fraction of the image in x
+    and y, and zoom them by up to as much (`narrated.reward.pairs.shifted_sampler`); 0: off."""
+    score_bce: float = 0.0
+    """Weight of the cross-entropy that also trains the score against the threshold
+    (`narrated.reward.train.TrainSettings.score_bce`); 0: off."""
     later_negatives: int = 0
     """Also this many negatives per demonstration from its later frames that are not its last (arm reaching,
     lifting, carrying; `narrated.reward.pairs.later_negative_frames`). A variant, off by default: in our
     runs it lowered the benchmark (a lifted subject's box looks "behind", and is then taught as not)."""
     relative: bool = True
     """Pairwise box features in the scorer (from scratch only; with --init the checkpoint's choice)."""
+    containment: bool = False
+    """Bounded containment features in the scorer (`narrated.reward.model.containment_features`; from
+    scratch only)."""
     embed_dim: int = 32
     """Word embedding size (from scratch only)."""
     hidden: int = 32
@@ -80,7 +100,6 @@ class Config:
             if path is None or not Path(path).is_file():
                 raise PathError("random negatives need a static set: pass --static FILE.npz or an --init folder "
                                 "with static.npz (written by `narrated pretrain`)")
-
 
 
 def grow_vocabulary(model, vocab, sentences: list[str]):
@@ -124,7 +143,9 @@ def initial_model(config: Config, sentences: list[str]):
         model, vocab, _ = load_checkpoint(config.init)
         return grow_vocabulary(model, vocab, sentences).train(), vocab
     vocab = Vocabulary.build(sentences, extra=extra_words())
-    return RelationModule(ModelConfig(len(vocab), config.embed_dim, config.hidden, relative=config.relative)), vocab
+    model_config = ModelConfig(len(vocab), config.embed_dim, config.hidden, relative=config.relative,
+                               containment=config.containment)
+    return RelationModule(model_config), vocab
 
 
 def finetune(config: Config, demos=None, static=None):
@@ -140,8 +161,10 @@ def finetune(config: Config, demos=None, static=None):
         demonstration_examples,
         fixed_sampler,
         hard_negative_pairs,
+        mined_negative_sampler,
         narrated_negative_pairs,
         random_negative_sampler,
+        shifted_sampler,
     )
     from narrated.reward.pretrain import _checkpointer, _run_dir
     from narrated.reward.scenes import BoxExamples
@@ -164,7 +187,13 @@ def finetune(config: Config, demos=None, static=None):
         if config.narrated_negatives > 0:
             pairs = concatenate_pairs(pairs, narrated_negative_pairs(demos, with_size, config.narrated_negatives,
                                                                      config.seed))
+        for count, scope in ((config.reference_negatives, "reference"), (config.any_negatives, "any")):
+            if count > 0:
+                pairs = concatenate_pairs(pairs, narrated_negative_pairs(demos, with_size, count, config.seed + 1,
+                                                                         scope=scope))
         sampler = fixed_sampler(pairs)
+        if config.mined_negatives > 0:
+            sampler = mined_negative_sampler(demos, with_size, model, vocab, pairs, config.mined_negatives)
     else:
         if static is None:
             path = config.static or (config.init / "static.npz" if config.init else None)
@@ -173,8 +202,10 @@ def finetune(config: Config, demos=None, static=None):
                                  "with static.npz (written by `narrated pretrain`)")
             static = BoxExamples.load(path)
         sampler = random_negative_sampler(demos.positives, static, with_size)
+    sampler = shifted_sampler(sampler, config.shift, config.shift)
     lr = config.lr if config.lr is not None else (5e-3 if config.init is not None else 2e-3)
-    settings = TrainSettings(config.epochs, config.batch_size, lr, config.margin, seed=config.seed)
+    settings = TrainSettings(config.epochs, config.batch_size, lr, config.margin, seed=config.seed,
+                             score_bce=config.score_bce)
     history = train(model, vocab, sampler, settings, run_dir=_run_dir(config.runs, "finetune", config.out, config.seed),
                     resume_from=config.out if config.resume else None, progress=config.progress,
                     on_epoch=_checkpointer(config.out, model, vocab, "finetune", asdict(config)))

@@ -35,6 +35,9 @@ class ModelConfig:
             (`relative_features`: centre and edge offsets, offsets in units of the object's size, and
             the overlap as a fraction of each box). The per-box features alone make the scorer learn
             differences of coordinates from a few hundred demonstrations; given them, it generalises.
+        containment: the geometry input also gets `containment_features` (bounded overlap, gap and
+            inside-ness of the subject's bottom edge, height ratio). Checkpoints without the key load
+            as False.
     """
 
     vocab_size: int
@@ -46,6 +49,7 @@ class ModelConfig:
     scorer: str = "bilinear"
     word_dropout: float = 0.3
     relative: bool = False
+    containment: bool = False
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -77,6 +81,36 @@ def relative_features(subject: torch.Tensor, object_: torch.Tensor) -> torch.Ten
     ], dim=1)
 
 
+#: Length of `containment_features`.
+CONTAINMENT_FEATURES = 6
+
+
+def containment_features(subject: torch.Tensor, object_: torch.Tensor) -> torch.Tensor:
+    """Bounded features (N, 6) of how the subject's box sits in the object's, from CMN features (N, F).
+
+    The horizontal and the vertical overlap as fractions of the subject's width and height (in [0, 1]);
+    the gap between the subject's bottom edge and the object's top edge when the subject stands above
+    it, in object heights (in [0, 2]); how far the middle of the subject's bottom edge lies inside the
+    object's box horizontally and vertically, in object widths / heights (in [-1, 0.5]: -1 far outside,
+    0 on an edge); and the log of the subject's height over the object's (in [-2, 2]). Each one
+    saturates away from the object, so a scorer given them has no reason to extrapolate "in" or "on"
+    to a subject that stands ever farther away from it.
+    """
+    sx1, sy1, sx2, sy2 = subject[:, :4].unbind(1)
+    ox1, oy1, ox2, oy2 = object_[:, :4].unbind(1)
+    sw, sh = (sx2 - sx1).clamp_min(1e-3), (sy2 - sy1).clamp_min(1e-3)
+    ow, oh = (ox2 - ox1).clamp_min(1e-3), (oy2 - oy1).clamp_min(1e-3)
+    x_overlap = (torch.minimum(sx2, ox2) - torch.maximum(sx1, ox1)).clamp_min(0) / sw
+    y_overlap = (torch.minimum(sy2, oy2) - torch.maximum(sy1, oy1)).clamp_min(0) / sh
+    middle = (sx1 + sx2) / 2
+    return torch.stack([
+        x_overlap.clamp(0, 1), y_overlap.clamp(0, 1), ((oy1 - sy2) / oh).clamp(0, 2),
+        (torch.minimum(middle - ox1, ox2 - middle) / ow).clamp(-1, 0.5),
+        (torch.minimum(sy2 - oy1, oy2 - sy2) / oh).clamp(-1, 0.5),
+        torch.log(sh / oh).clamp(-2, 2),
+    ], dim=1)
+
+
 class RelationModule(nn.Module):
     """Scores how well a subject box and an object box show the relation a sentence describes."""
 
@@ -90,6 +124,7 @@ class RelationModule(nn.Module):
         if config.scorer not in ("bilinear", "mlp"):
             raise ValueError(f"scorer must be 'bilinear' or 'mlp', not {config.scorer!r}")
         geometry_in = 2 * box + (RELATIVE_FEATURES if config.relative else 0)
+        geometry_in += CONTAINMENT_FEATURES if config.containment else 0
         geometry_in += 0 if config.scorer == "bilinear" else 2 * config.hidden
         self.scorer = nn.Sequential(
             nn.Linear(geometry_in, config.scorer_hidden),
@@ -124,6 +159,7 @@ class RelationModule(nn.Module):
         if relation.dim() == 1:
             relation = relation.expand(subject.shape[0], -1)
         geometry = [subject, object_] + ([relative_features(subject, object_)] if self.config.relative else [])
+        geometry += [containment_features(subject, object_)] if self.config.containment else []
         if self.config.scorer == "mlp":
             return self.scorer(torch.cat([relation, *geometry], dim=1)).squeeze(-1)
         weights = nn.functional.normalize(self.relation_weights(relation), dim=1)

@@ -163,8 +163,19 @@ EXCLUSIVE = {
 }
 
 
+#: Which other demonstrations `narrated_negative_pairs` draws from: the same two objects, the same
+#: reference object with any subject, or any pair.
+NEGATIVE_SCOPES = ("pair", "reference", "any")
+
+
+def _scope_key(pair: str, scope: str) -> str:
+    if scope not in NEGATIVE_SCOPES:
+        raise ValueError(f"scope must be one of {', '.join(NEGATIVE_SCOPES)}, not {scope!r}")
+    return {"pair": pair, "reference": pair.split("/")[-1], "any": ""}[scope]
+
+
 def narrated_negative_pairs(demos: DemonstrationExamples, with_size: bool, per_positive: int = 3,
-                            seed: int = 0) -> PairSet:
+                            seed: int = 0, scope: str = "pair") -> PairSet:
     """Negatives read from the narration of other demonstrations of the same two objects.
 
     A last frame of a demonstration narrated "the duck is behind the box" shows the duck *not* in the
@@ -172,6 +183,9 @@ def narrated_negative_pairs(demos: DemonstrationExamples, with_size: bool, per_p
     `per_positive` last frames of other demonstrations of the same pair (the same matched labels) whose
     relation excludes R (`EXCLUSIVE`) are its negatives. Only the narration is read, never the
     ground truth; like the first frames they are the same objects, in another configuration.
+    ``scope="reference"`` draws them from every demonstration with the same reference object (any
+    subject: "the lego is behind the bowl" shows a configuration that is not "in the bowl" whichever
+    subject stands there), ``scope="any"`` from every demonstration.
     """
     rng = np.random.default_rng(seed)
     positive = example_features(demos.positives, with_size)
@@ -179,12 +193,13 @@ def narrated_negative_pairs(demos: DemonstrationExamples, with_size: bool, per_p
     lookup = {s: i for i, s in enumerate(sentences)}
     rows = demos.positives
     by_pair: dict[str, list[int]] = {}
-    for index, pair in enumerate(rows.pairs):
-        by_pair.setdefault(pair, []).append(index)
+    keys = [_scope_key(pair, scope) for pair in rows.pairs]
+    for index, key in enumerate(keys):
+        by_pair.setdefault(key, []).append(index)
     pos_index, neg_index = [], []
-    for index, (relation, pair) in enumerate(zip(rows.relations, rows.pairs, strict=True)):
+    for index, (relation, key) in enumerate(zip(rows.relations, keys, strict=True)):
         excluded = EXCLUSIVE.get(relation, ())
-        pool = [j for j in by_pair[pair] if rows.relations[j] in excluded
+        pool = [j for j in by_pair[key] if rows.relations[j] in excluded
                 and demos.positive_segment[j] != demos.positive_segment[index]]
         if not pool:
             continue
@@ -235,3 +250,103 @@ def random_negative_sampler(
 def fixed_sampler(pairs: PairSet) -> Callable[[np.random.Generator], PairSet]:
     """A sampler that returns the same pairs every epoch (hard negatives)."""
     return lambda rng: pairs
+
+
+def _exclusive_candidates(rows: BoxExamples, segments: np.ndarray, scope: str) -> tuple[np.ndarray, np.ndarray]:
+    """(positive row, candidate row) index arrays: every last frame of another segment within `scope`
+    whose narrated relation excludes the positive's (`EXCLUSIVE`)."""
+    keys = [_scope_key(pair, scope) for pair in rows.pairs]
+    relations = np.array(rows.relations)
+    by_key: dict[str, np.ndarray] = {}
+    for key in dict.fromkeys(keys):
+        by_key[key] = np.flatnonzero(np.array(keys) == key)
+    first, second = [], []
+    for index, (relation, key) in enumerate(zip(rows.relations, keys, strict=True)):
+        pool = by_key[key]
+        pool = pool[np.isin(relations[pool], EXCLUSIVE.get(relation, ())) & (segments[pool] != segments[index])]
+        first.append(np.full(len(pool), index))
+        second.append(pool)
+    if not first:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    return np.concatenate(first).astype(np.int64), np.concatenate(second).astype(np.int64)
+
+
+def mined_negative_sampler(demos: DemonstrationExamples, with_size: bool, model, vocab, fixed: PairSet,
+                           per_positive: int = 3, scope: str = "reference") -> Callable[[np.random.Generator], PairSet]:
+    """The `fixed` pairs plus, each epoch, the `per_positive` narrated negatives the model scores highest.
+
+    Candidates are the last frames of other demonstrations within `scope` (see `narrated_negative_pairs`)
+    whose narrated relation excludes the positive's -- only the narration is read. Of these the current
+    model's most confusing ones (highest score under the positive's sentence) are paired with it: the
+    rare "behind the bowl" frame that the module would call "in the bowl" is found and taught, instead
+    of waiting for a random draw to pick it.
+    """
+    import torch
+
+    rows = demos.positives
+    features = torch.from_numpy(example_features(rows, with_size))
+    half = features.shape[1] // 2
+    positive_index, candidate_index = _exclusive_candidates(rows, demos.positive_segment, scope)
+    sentences = sorted(set(rows.sentences) | set(fixed.sentences))
+    lookup = {s: i for i, s in enumerate(sentences)}
+    row_sentence = np.array([lookup[s] for s in rows.sentences], dtype=np.int64)
+    fixed_index = np.array([lookup[fixed.sentences[i]] for i in fixed.sentence_index], dtype=np.int64)
+    ids, lengths = vocab.encode(sentences)
+
+    def sample(rng: np.random.Generator) -> PairSet:
+        if len(positive_index) == 0:
+            return PairSet(sentences, fixed_index, fixed.positive, fixed.negative)
+        was_training = model.training
+        model.eval()
+        with torch.no_grad():
+            relation, _ = model.encode(torch.from_numpy(ids), torch.from_numpy(lengths))
+            relation = relation[torch.from_numpy(row_sentence[positive_index])]
+            candidate = features[torch.from_numpy(candidate_index)]
+            scores = model.score_embedded(relation, candidate[:, :half], candidate[:, half:]).numpy()
+        model.train(was_training)
+        # Hardest first within each positive: sort by (positive, -score), keep the first few of each.
+        order = np.lexsort((-scores + rng.uniform(0, 1e-6, len(scores)), positive_index))
+        ranked = positive_index[order]
+        starts = np.searchsorted(ranked, ranked, side="left")
+        keep = order[(np.arange(len(order)) - starts) < per_positive]
+        chosen_pos, chosen_neg = positive_index[keep], candidate_index[keep]
+        return PairSet(sentences, np.concatenate([fixed_index, row_sentence[chosen_pos]]),
+                       np.concatenate([fixed.positive, features[chosen_pos].numpy()]),
+                       np.concatenate([fixed.negative, features[chosen_neg].numpy()]))
+
+    return sample
+
+
+def _shift_features(features: np.ndarray, shift: np.ndarray, zoom: np.ndarray) -> np.ndarray:
+    """CMN features ``[x1, y1, x2, y2, area(, w, h)]`` of boxes seen by a camera moved by `shift` (image
+    fractions, (N, 2)) and zoomed by `zoom` (N,) about the image centre; the same for every box of a row."""
+    out = features.copy()
+    size = features.shape[1] // 2
+    for start in (0, size):
+        corners = out[:, start:start + 4] * zoom[:, None] + np.tile(2 * shift, 2)
+        out[:, start:start + 4] = corners
+        out[:, start + 4] *= zoom**2
+        if size == 7:
+            out[:, start + 5:start + 7] *= zoom[:, None]
+    return out.astype(np.float32)
+
+
+def shifted_sampler(sampler: Callable[[np.random.Generator], PairSet], max_shift: float = 0.1,
+                    max_zoom: float = 0.1) -> Callable[[np.random.Generator], PairSet]:
+    """Each epoch, every configuration seen through a slightly moved camera: both boxes of a row shifted
+    by the same random offset (up to `max_shift` of the image in x and y) and zoomed by the same factor
+    (within ``1 +- max_zoom``). No relation changes with that, but the absolute image position of the
+    pair does, so the scorer cannot tie a relation to where in the image a few demonstrations were."""
+    if max_shift <= 0 and max_zoom <= 0:
+        return sampler
+
+    def sample(rng: np.random.Generator) -> PairSet:
+        pairs = sampler(rng)
+        moved = []
+        for features in (pairs.positive, pairs.negative):
+            shift = rng.uniform(-max_shift, max_shift, (len(features), 2))
+            zoom = rng.uniform(1 - max_zoom, 1 + max_zoom, len(features))
+            moved.append(_shift_features(features, shift, zoom))
+        return PairSet(pairs.sentences, pairs.sentence_index, *moved)
+
+    return sample

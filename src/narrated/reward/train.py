@@ -64,6 +64,9 @@ class TrainSettings:
         margin: hinge margin.
         weight_decay: Adam weight decay.
         seed: seed of shuffling, negative sampling and initialisation.
+        score_bce: weight of a cross-entropy that also trains the *score* against the (detached)
+            threshold: ``BCE(sigmoid(S - t.detach()))``. The hinge only ranks a positive above its own
+            negatives; this pushes every negative under the sentence's threshold. 0: off.
     """
 
     epochs: int = 30
@@ -72,9 +75,11 @@ class TrainSettings:
     margin: float = 1.0
     weight_decay: float = 1e-5
     seed: int = 0
+    score_bce: float = 0.0
 
 
-def pair_loss(model, vocab, pairs: PairSet, index: np.ndarray, margin: float) -> tuple[torch.Tensor, dict]:
+def pair_loss(model, vocab, pairs: PairSet, index: np.ndarray, margin: float,
+              score_bce: float = 0.0) -> tuple[torch.Tensor, dict]:
     """Hinge + threshold cross-entropy of the pairs at `index`; returns (loss, metrics)."""
     unique, inverse = np.unique(pairs.sentence_index[index], return_inverse=True)
     ids, lengths = vocab.encode([pairs.sentences[i] for i in unique])
@@ -91,6 +96,9 @@ def pair_loss(model, vocab, pairs: PairSet, index: np.ndarray, margin: float) ->
     targets = torch.cat([torch.ones_like(s_pos), torch.zeros_like(s_neg)])
     bce = F.binary_cross_entropy_with_logits(logits, targets)
     ranked = (s_pos > s_neg).float().mean().item()
+    if score_bce > 0:
+        scored = torch.cat([s_pos - threshold.detach(), s_neg - threshold.detach()])
+        bce = bce + score_bce * F.binary_cross_entropy_with_logits(scored, targets)
     return hinge + bce, {"hinge": hinge.item(), "threshold_bce": bce.item(), "pair_accuracy": ranked}
 
 
@@ -134,7 +142,8 @@ def train(
         totals: dict[str, float] = {}
         began = time.perf_counter()
         for first in range(0, len(order), settings.batch_size):
-            loss, metrics = pair_loss(model, vocab, pairs, order[first : first + settings.batch_size], settings.margin)
+            loss, metrics = pair_loss(model, vocab, pairs, order[first : first + settings.batch_size], settings.margin,
+                                      settings.score_bce)
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
