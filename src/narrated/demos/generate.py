@@ -102,6 +102,8 @@ def generate_dataset(config: Config, progress: bool = True) -> dict[str, Any]:
         raise RuntimeError("--audio needs espeak-ng: install it (Debian: apt-get install espeak-ng)")
     root = Path(config.out)
     claim_folder(root, config)
+    for stale in root.rglob(".*.tmp*"):  # an atomic write that a kill cut short
+        stale.unlink()
     (root / "meta" / "episodes").mkdir(parents=True, exist_ok=True)
     seeds = [config.seed + k for k in range(config.videos)]
     todo = [s for s in seeds if not _is_done(root, video_id(s), config.audio)]

@@ -9,10 +9,13 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
+import shutil
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from narrated.demos.format import atomic_path, write_json
+from narrated.demos.format import write_json
 from narrated.errors import NarratedError
 
 CHECKPOINT_FORMAT = 1
@@ -27,14 +30,21 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def save_checkpoint(folder: str | Path, model, vocab, record: dict[str, Any] | None = None) -> Path:
-    """Write `model` (a `RelationModule`) and `vocab` into `folder`, atomically file by file.
+def save_checkpoint(folder: str | Path, model, vocab, record: dict[str, Any] | None = None,
+                    extra: Callable[[Path], None] | None = None) -> Path:
+    """Write `model` (a `RelationModule`) and `vocab` into `folder`, all files as one commit.
+
+    The files are written into ``folder/.pending``, which is renamed ``.commit`` once complete and then
+    moved into place; a kill at any moment leaves the previous checkpoint or the new one (`recover`
+    finishes or drops an interrupted save), never a mix whose SHA-256 record does not match.
 
     Args:
         folder: created if missing.
         model: the relation module.
         vocab: its `Vocabulary`.
         record: how it was trained (command, config, seed, losses), stored in config.json.
+        extra: writes further files into the staging folder it is given (the trainer state), so that
+            they change together with the checkpoint.
     """
     from safetensors.torch import save_file
 
@@ -42,21 +52,47 @@ def save_checkpoint(folder: str | Path, model, vocab, record: dict[str, Any] | N
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
+    recover(folder)
+    staging = folder / PENDING
+    staging.mkdir()
     state = {name: tensor.detach().cpu().contiguous() for name, tensor in model.state_dict().items()}
-    with atomic_path(folder / "model.safetensors") as tmp:
-        save_file(state, str(tmp), metadata={"format": "narrated-relation-module"})
-    write_json(folder / "vocab.json", vocab.to_json())
+    save_file(state, str(staging / "model.safetensors"), metadata={"format": "narrated-relation-module"})
+    write_json(staging / "vocab.json", vocab.to_json())
     write_json(
-        folder / "config.json",
+        staging / "config.json",
         {
             "format_version": CHECKPOINT_FORMAT,
             "narrated_version": narrated.__version__,
             "model": model.config.to_dict(),
             "training": record or {},
-            "sha256": {name: _sha256(folder / name) for name in FILES},
+            "sha256": {name: _sha256(staging / name) for name in FILES},
         },
     )
+    if extra is not None:
+        extra(staging)
+    os.replace(staging, folder / COMMIT)  # the new checkpoint is decided here
+    recover(folder)
     return folder
+
+
+#: Staging folders of `save_checkpoint`: being written (dropped on recovery), complete (moved into place).
+PENDING, COMMIT = ".pending", ".commit"
+
+
+def recover(folder: str | Path) -> None:
+    """Finish a `save_checkpoint` that a kill interrupted: move a complete ``.commit`` into place, drop
+    an incomplete ``.pending``. Does nothing (and writes nothing) in a folder without either."""
+    folder = Path(folder)
+    commit, pending = folder / COMMIT, folder / PENDING
+    if commit.is_dir():
+        # The records last: a folder whose trainer.json is in place has every other file of that commit,
+        # and one with the new config.json is recovered by the `read_config` that resuming starts with.
+        last = {"config.json": 1, "trainer.json": 2}
+        for name in sorted((p.name for p in commit.iterdir()), key=lambda n: (last.get(n, 0), n)):
+            os.replace(commit / name, folder / name)
+        commit.rmdir()
+    if pending.is_dir():
+        shutil.rmtree(pending)
 
 
 def read_config(folder: str | Path) -> dict[str, Any]:
@@ -67,6 +103,8 @@ def read_config(folder: str | Path) -> dict[str, Any]:
     """
     folder = Path(folder)
     path = folder / "config.json"
+    if (folder / COMMIT).is_dir() or (folder / PENDING).is_dir():
+        recover(folder)
     if not path.is_file():
         raise CheckpointError(
             f"{folder} is not a reward checkpoint: {path.name} is missing (train one with `narrated finetune`)"

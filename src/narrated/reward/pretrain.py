@@ -127,8 +127,11 @@ def _checkpointer(out: Path, model, vocab, command: str, config: dict):
 
     def save(epoch: int, state: dict) -> None:
         model.eval()
-        save_checkpoint(out, model, vocab, record | {"epochs_done": epoch, "history": state["history"]})
-        save_trainer_state(Path(out), epoch, state["optimizer"], state["history"], state["rng"])
+        # The trainer state goes into the checkpoint's own commit: a kill never pairs epoch N's weights
+        # with epoch N-1's optimizer (a resumed run then equals an uninterrupted one).
+        save_checkpoint(out, model, vocab, record | {"epochs_done": epoch, "history": state["history"]},
+                        extra=lambda staging: save_trainer_state(staging, epoch, state["optimizer"],
+                                                                 state["history"], state["rng"]))
         model.train()
 
     return save
