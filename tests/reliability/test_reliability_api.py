@@ -110,7 +110,7 @@ SENTENCE = "the duck is in the red box"
     (lambda d: d.score_boxes(SENTENCE, (1, 1, 5, 5), (2, 2, 9, 9), "64x64"), ValueError, "image_size must be"),
     (lambda d: d.score_boxes(SENTENCE, (1, 1, math.nan, 5), (2, 2, 9, 9), (64, 64)), ValueError, "NaN or infinity"),
     (lambda d: d.score_boxes(SENTENCE, (5, 5, 1, 1), (2, 2, 9, 9), (64, 64)), ValueError, "zero or negative area"),
-    (lambda d: d.score_boxes(SENTENCE, (1, 1, 500, 5), (2, 2, 9, 9), (64, 64)), ValueError, "boxes outside the 64.0x64.0 image"),
+    (lambda d: d.score_boxes(SENTENCE, (1, 1, 500, 5), (2, 2, 9, 9), (64, 64)), ValueError, "outside the 64.0x64.0"),
     (lambda d: d.score_boxes("", (1, 1, 5, 5), (2, 2, 9, 9), (64, 64)), ValueError, "cannot parse"),
 ], ids=["path-str", "path-obj", "list-of-ints", "sentence-int", "size-inf", "size-zero", "size-text", "box-nan",
         "box-reversed", "box-outside", "sentence-empty"])
