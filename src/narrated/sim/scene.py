@@ -29,6 +29,8 @@ DOWN = (0.0, math.pi, 0.0)
 REST_POSITION = (-0.3, 0.3, 0.4)
 #: The elbow-up arm posture (joint angles, rad) that `TabletopScene.pose_arm_naturally` keeps close to.
 NATURAL_ARM_POSE = (0.0, 0.5, 0.0, -1.6, 0.0, 1.0, 0.0)
+#: The gripper's unpowered joints nothing resets (its turn on the arm, the two fingertips): they swing as physics steps.
+FREE_GRIPPER_JOINTS = (7, 10, 13)
 
 
 @dataclass(frozen=True)
@@ -394,12 +396,15 @@ class TabletopScene:
         fingers close along x, as `move_gripper` leaves them). The held object is not moved, and the arm
         collides with nothing, so only how the arm looks changes: for display (videos), inside `snapshot`.
         (`move_gripper`'s IK starts from the arm's current joints, which can fold the elbow down beside the
-        held object and the forearm over it.)
+        held object and the forearm over it.) The gripper's free joints (`FREE_GRIPPER_JOINTS`) are
+        straightened, so the shown arm is a function of the fingertips' position and the fingers' opening.
         """
         if self.robot is None:
             raise RuntimeError("this scene has no robot")
         p, cid = self._p, self.client
         target = np.asarray(self.gripper_position() if position is None else position, dtype=float)
+        for joint in FREE_GRIPPER_JOINTS:
+            p.resetJointState(self.robot, joint, 0.0, physicsClientId=cid)
         limits = [p.getJointInfo(self.robot, j, physicsClientId=cid)[8:10] for j in ARM_JOINTS]
         lower, upper = [low for low, _ in limits], [high for _, high in limits]
         self._arm_pose = list(NATURAL_ARM_POSE)
