@@ -113,7 +113,10 @@ def write_report(folder: str | Path, title: str, sections: list[Section], subtit
         "<body>\n" + "\n".join(body) + "\n</body></html>\n"
     )
     index = folder / "index.html"
-    index.write_text(page, encoding="utf-8")
+    from narrated.demos.format import atomic_path
+
+    with atomic_path(index) as tmp:  # a kill never leaves half a page under the real name
+        tmp.write_text(page, encoding="utf-8")
     return index
 
 
