@@ -17,6 +17,8 @@ def _tiny_budgets(full: bool):
                            "test_episodes": 3,
                            "workers": 1, "curve_every": 0,
                            "curve_episodes": 2, "ablation": False, "instructions": ["put the duck in the box"]}
+    budgets["relations"] = {**budgets["relations"], "timesteps": 60, "test_episodes": 1, "curve_every": 0,
+                            "instructions": ["put the duck to the left of the book"]}
     return budgets
 
 
@@ -27,6 +29,7 @@ def test_reproduce_smoke(tmp_path, monkeypatch):
     index = tmp_path / "out" / "report" / "index.html"
     page = index.read_text()
     assert "Table 1" in page and "Table 2" in page and "ObjectPolicyNet" in page
+    assert "Table 2b" in page and "six relations" in page and "relation_rollout_0.mp4" in page
     records = {p.parent.name: json.loads(p.read_text()) for p in (tmp_path / "out" / "stages").glob("*/stage.json")}
     assert set(records) == set(reproduce.STAGES)
     # A second run finds every stage but the report cached.

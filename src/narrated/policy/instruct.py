@@ -106,33 +106,28 @@ def load(path: Path | None):
 
 
 def instruct(config: Config, scorer=None) -> dict:
-    """Run the policy once on the instruction; returns success (rule), the detector's verdict and the frames."""
+    """Run the policy once on the instruction; returns success (rule), the detector's verdict and the actions.
+
+    With ``config.video`` the rollout is recorded by `narrated.policy.video` (viewing camera, the arm's
+    path interpolated, the instruction and the outcome on the frames); the outcome is the same either way.
+    """
+    import dataclasses
+
     from narrated.policy.envs.place import TEST_SEED_START, PlaceObjectEnv
+    from narrated.policy.video import record_rollout, save_rollout_video
 
     policy = load(config.policy)
     task = task_from_sentence(config.sentence, policy.relations)
-    env = PlaceObjectEnv(obs_mode=policy.obs_mode, task=task, render_mode="rgb_array", instruction=config.sentence,
-                         **policy.env_kwargs())
+    env = PlaceObjectEnv(obs_mode=policy.obs_mode, task=task, instruction=config.sentence, **policy.env_kwargs())
     try:
-        observation, _ = env.reset(seed=TEST_SEED_START + config.seed)
-        frames, actions, terminated = [env.render()], [], False
-        while not terminated:
-            action = policy.act(observation)
-            actions.append(action)
-            observation, _, terminated, _, info = env.step(action)
-            frames.append(env.render())
-        verdict = None
-        if config.detector:
-            verdict = _detector_verdict(env, task, scorer)
+        rollout = record_rollout(env, policy.act, TEST_SEED_START + config.seed, render=config.video is not None)
+        verdict = _detector_verdict(env, task, scorer) if config.detector else None
     finally:
         env.close()
     if config.video is not None:
-        import imageio
-
-        Path(config.video).parent.mkdir(parents=True, exist_ok=True)
-        imageio.mimwrite(config.video, [f for f in frames for _ in range(4)], fps=8)
-    return {"sentence": task.sentence, "success": bool(info["is_success"]), "detector": verdict,
-            "actions": actions, "frames": frames}
+        save_rollout_video(dataclasses.replace(rollout, sentence=config.sentence), config.video,
+                           detector=verdict if isinstance(verdict, bool) else None)
+    return {"sentence": task.sentence, "success": rollout.success, "detector": verdict, "actions": rollout.actions}
 
 
 def _detector_verdict(env, task, scorer):

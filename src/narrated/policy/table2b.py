@@ -63,8 +63,11 @@ def evaluate_relations(act, obs_mode: str, episodes: int, relations=RELATIONS, s
 
 def train_relations(reward: str, seed: int, timesteps: int, output: Path, test_episodes: int, obs: str = "object",
                     curve_every: int = 0, curve_episodes: int = 30, specialist: bool = False,
-                    **train_overrides) -> RelationRun:
-    """Train and evaluate one run: the six-relation policy, or with `specialist` the "in" task's."""
+                    detector: str | None = None, **train_overrides) -> RelationRun:
+    """Train and evaluate one run: the six-relation policy, or with `specialist` the "in" task's.
+
+    `detector` is the reward detector folder of R_d (None: the shipped one).
+    """
     import torch
 
     from narrated.policy.checkpoint import load_policy
@@ -77,7 +80,12 @@ def train_relations(reward: str, seed: int, timesteps: int, output: Path, test_e
                          seed=seed, output=Path(output) / "policies", runs_dir=Path(output) / "runs", progress=False,
                          checkpoint_every=0, **train_overrides)
     callback = None if specialist or not curve_every else RelationCurve(obs, curve_every, curve_episodes)
-    result = train(config, callbacks=[callback.make()] if callback else None)
+    scorer = None
+    if reward == "learned" and detector is not None:
+        from narrated.reward.detector import RewardDetector
+
+        scorer = RewardDetector.load(detector)
+    result = train(config, scorer=scorer, callbacks=[callback.make()] if callback else None)
     policy = load_policy(result.policy_dir)
     if specialist:
         from narrated.policy.envs.place import PlaceObjectEnv
@@ -132,7 +140,7 @@ def _run_job(args) -> RelationRun | str:
 
 def run_table(rewards, seeds, timesteps: int, specialist_timesteps: int, output: Path, test_episodes: int,
               curve_every: int, curve_episodes: int, workers: int, specialist: bool = True, obs: str = "object",
-              **train_overrides) -> list[RelationRun]:
+              on_run=None, **train_overrides) -> list[RelationRun]:
     """All of Table 2b's runs (in `workers` processes); prints and writes the table. Failed runs raise at the end."""
     import multiprocessing
 
@@ -154,6 +162,8 @@ def run_table(rewards, seeds, timesteps: int, specialist_timesteps: int, output:
                 continue
             runs.append(outcome)
             _append_csv(output / "table2b.csv", outcome)
+            if on_run is not None:
+                on_run(len(runs) / len(jobs))
             measured = ", ".join(f"{r}/{s} {v:.3f}" for (r, s), v in outcome.success.items())
             print(f"{outcome.policy} {outcome.reward} seed {outcome.seed}: {measured} ({outcome.train_s:.0f} s)",
                   flush=True)
@@ -190,14 +200,12 @@ def _cell(values: list[float]) -> str:
     return f"{np.mean(values):.3f} ± {(max(values) - min(values)) / 2:.3f}"
 
 
-def format_table(runs: list[RelationRun], wall_s: float) -> str:
-    """Table 2b as markdown: one row per (policy, reward, split), one column per relation and the average."""
+def table_rows(runs: list[RelationRun]) -> list[list[str]]:
+    """Table 2b's rows: (policy (reward), split, one cell per relation, average, seeds)."""
     import numpy as np
 
     names = {"oracle": "R_gt", "learned": "R_d"}
-    lines = [f"Table 2b, measured in {wall_s / 60:.1f} min (mean ± half range over seeds; success by the rule)", "",
-             "| policy | split | " + " | ".join(RELATIONS) + " | average | seeds |",
-             "|---" * (len(RELATIONS) + 4) + "|"]
+    rows = []
     for policy in ("multi", "specialist"):
         for reward in ("oracle", "learned"):
             group = [r for r in runs if r.policy == policy and r.reward == reward]
@@ -209,8 +217,18 @@ def format_table(runs: list[RelationRun], wall_s: float) -> str:
                          for rel in RELATIONS]
                 averages = [np.mean([r.success[rel, split] for rel in RELATIONS]) for r in group
                             if all((rel, split) in r.success for rel in RELATIONS)]
-                lines.append(f"| {label} ({names[reward]}) | {split} | " + " | ".join(cells) +
-                             f" | {_cell(averages)} | {len(group)} |")
+                rows.append([f"{label} ({names[reward]})", split, *cells, _cell(averages), str(len(group))])
+    return rows
+
+
+TABLE_HEADER = ["policy", "split", *RELATIONS, "average", "seeds"]
+
+
+def format_table(runs: list[RelationRun], wall_s: float) -> str:
+    """Table 2b as markdown (`table_rows`), with the wall time it took."""
+    lines = [f"Table 2b, measured in {wall_s / 60:.1f} min (mean ± half range over seeds; success by the rule)", "",
+             "| " + " | ".join(TABLE_HEADER) + " |", "|---" * len(TABLE_HEADER) + "|"]
+    lines += ["| " + " | ".join(row) + " |" for row in table_rows(runs)]
     return "\n".join(lines) + "\n"
 
 

@@ -7,7 +7,9 @@ Stages (each cached under ``OUT/stages/<name>`` by its configuration; see `narra
                  HardNeg-from-scratch, and measure Table 1 (seen and unseen objects);
 3. ``figures``   retrieval, attention and score-over-time figures;
 4. ``policies``  train and evaluate the policies (Table 2, learning curves, ablation);
-5. ``report``    ``OUT/report/index.html``: tables beside the paper's, figures, rollout videos,
+5. ``relations`` one ObjectPolicyNet for all six relations (Table 2b, per-relation learning curves, one
+                 rollout video per relation);
+6. ``report``    ``OUT/report/index.html``: tables beside the paper's, figures, rollout videos,
                  commands, seeds, versions and each stage's wall time.
 
 ``--quick`` (the default) uses smaller budgets so that the run fits in about 15 minutes on 2 cores;
@@ -23,7 +25,11 @@ from typing import Any
 
 from narrated.errors import ConfigError, check_fields, validate_on_init
 
-STAGES = ("data", "rewards", "figures", "policies", "report")
+STAGES = ("data", "rewards", "figures", "policies", "relations", "report")
+#: One instruction per relation, shown carried out in the report by the six-relation policy (seen objects).
+RELATION_INSTRUCTIONS = ("put the duck inside the red box", "set the cube down on top of the book",
+                         "place the lego behind the blue bowl", "put the mug in front of the green box",
+                         "put the ball to the left of the tray", "move the orange to the right of the book")
 #: Instructions the trained policy is shown carrying out in the report (the last two name unseen objects).
 INSTRUCTIONS = ("put the duck inside the red box", "place the lego in the blue bowl",
                 "put the teddy bear into the purple basket", "drop the can inside the box")
@@ -68,6 +74,9 @@ def budgets(full: bool) -> dict[str, dict[str, Any]]:
                          "test_episodes": 200,
                          "workers": 2, "curve_every": 1000,
                          "curve_episodes": 50, "ablation": True, "instructions": INSTRUCTIONS},
+            "relations": {"rewards": ["oracle", "learned"], "seeds": [0, 1, 2], "timesteps": 40000,
+                          "specialist_timesteps": 8000, "specialist": True, "test_episodes": 200, "workers": 2,
+                          "curve_every": 8000, "curve_episodes": 30, "instructions": RELATION_INSTRUCTIONS},
             "report": {},
         }
     return {
@@ -80,6 +89,9 @@ def budgets(full: bool) -> dict[str, dict[str, Any]]:
                      "test_episodes": 100,
                      "workers": 2, "curve_every": 1000,
                      "curve_episodes": 30, "ablation": True, "instructions": INSTRUCTIONS},
+        "relations": {"rewards": ["learned"], "seeds": [0], "timesteps": 8000, "specialist_timesteps": 3000,
+                      "specialist": False, "test_episodes": 50, "workers": 1, "curve_every": 4000,
+                      "curve_episodes": 10, "instructions": RELATION_INSTRUCTIONS},
         "report": {},
     }
 
@@ -130,12 +142,13 @@ def build_stages(config: Config):
 
     params = budgets(config.full)
     shared = {"seed": config.seed, "cache": str(Path(config.out) / "cache"), "mode": "full" if config.full else "quick"}
-    estimates = {"data": 150, "rewards": 240, "figures": 40, "policies": 300, "report": 5}
+    estimates = {"data": 150, "rewards": 240, "figures": 40, "policies": 300, "relations": 240, "report": 5}
     if config.full:
         estimates = {k: v * 4 for k, v in estimates.items()}
-    runners = {"data": _data, "rewards": _rewards, "figures": _figures, "policies": _policies, "report": _report}
+    runners = {"data": _data, "rewards": _rewards, "figures": _figures, "policies": _policies,
+               "relations": _relations, "report": _report}
     depends = {"data": (), "rewards": ("data",), "figures": ("rewards",), "policies": ("rewards",),
-               "report": ("data", "rewards", "figures", "policies")}
+               "relations": ("rewards",), "report": ("data", "rewards", "figures", "policies", "relations")}
     return [Stage(name, runners[name], {**params[name], **shared}, depends[name], estimates[name], ("cache",))
             for name in STAGES]
 
@@ -313,6 +326,45 @@ def _policy_job(item) -> dict[str, Any]:
         env.close()
     return {"obs": config.obs, "reward": config.reward, "shaped": config.shaped, "seed": seed, **success,
             "train_s": result.wall_s, "curve": result.curve, "policy_dir": str(result.policy_dir)}
+
+
+def _relations(ctx) -> dict[str, Any]:
+    """Table 2b: the six-relation ObjectPolicyNet per reward and seed, per relation; one rollout video each."""
+    from narrated.policy.instruct import Config as InstructConfig
+    from narrated.policy.instruct import instruct
+    from narrated.policy.table2b import TABLE_HEADER, plot_curves, run_table, table_rows
+    from narrated.reward.detector import RewardDetector
+
+    params = ctx.params
+    detector_path = ctx.inputs["rewards"]["hardneg"]
+    runs = run_table(params["rewards"], [params["seed"] + s for s in params["seeds"]], params["timesteps"],
+                     params["specialist_timesteps"], ctx.folder, params["test_episodes"], params["curve_every"],
+                     params["curve_episodes"], params["workers"], specialist=params["specialist"],
+                     on_run=lambda fraction: ctx.advance(0.9 * fraction), detector=detector_path)
+    images = []
+    if params["curve_every"]:
+        plot_curves(runs, ctx.folder / "learning_curves_relations.png")
+        images.append([str(ctx.folder / "learning_curves_relations.png"),
+                       "Test success per relation (seen objects) against training episodes"])
+    multi = [r for r in runs if r.policy == "multi"]
+    chosen = min((r for r in multi if r.reward == "learned"), key=lambda r: r.seed, default=multi[0])
+    detector, videos = RewardDetector.load(detector_path), []
+    for index, sentence in enumerate(params["instructions"]):
+        path = ctx.folder / f"relation_rollout_{index}.mp4"
+        outcome = instruct(InstructConfig(sentence=sentence, policy=Path(chosen.policy_dir), video=path, seed=index),
+                           scorer=detector)
+        videos.append([str(path), f"\"{sentence}\": success by the rule {outcome['success']}, "
+                                  f"reward detector says {outcome['detector']}"])
+    notes = [f"{params['timesteps']} action selections per six-relation run, {len(params['seeds'])} seed(s), "
+             f"{params['test_episodes']} test episodes per relation and split; R_d uses this run's HardNeg detector."]
+    if params["mode"] == "quick":
+        notes.append("Quick budget: far below Table 2b's (40000 selections, 3 seeds, 200 episodes, both rewards, the "
+                     "'in' specialist beside it; see README); a pipeline check, not the measurement.")
+    ctx.advance(1.0)
+    return {"notes": notes, "images": images, "videos": videos,
+            "tables": [{"header": TABLE_HEADER, "rows": table_rows(runs),
+                        "caption": "Success rate by the ground-truth rule per relation (mean ± half the range "
+                                   "over seeds)"}]}
 
 
 def _report(ctx) -> dict[str, Any]:

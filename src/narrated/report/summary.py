@@ -62,6 +62,8 @@ def build_report(ctx, report_folder: Path) -> Path:
                 Section("Figures", images=[(Path(p), Path(p).stem.replace("_", " ")) for p in
                                            inputs["figures"]["figures"]])]
     sections.append(_policies_section(inputs["policies"]))
+    if "relations" in inputs:
+        sections.append(_policies_section(inputs["relations"], "Table 2b — one policy for all six relations"))
     sections.append(_provenance_section(stages_folder, mode, ctx.params["seed"]))
     subtitle = (f"Mode: {mode}. " + ("Budgets are smaller than the paper's; see each section's notes."
                                      if mode == "quick" else "The paper's budgets."))
@@ -94,8 +96,9 @@ def _rewards_section(rewards: dict[str, Any], paper) -> Section:
     return section
 
 
-def _policies_section(policies: dict[str, Any]) -> Section:
-    section = Section("Table 2 — instructable pick-and-place policies")
+def _policies_section(policies: dict[str, Any],
+                      title: str = "Table 2 — instructable pick-and-place policies") -> Section:
+    section = Section(title)
     section.notes += policies.get("notes", [])
     for table in policies.get("tables", []):
         section.tables.append(Table(table["header"], table["rows"], table.get("caption", "")))
