@@ -180,7 +180,7 @@ FIELD_RULES: dict[str, tuple[str, Any]] = {
         "finetune_epochs", "batch_size", "rgb_batch_size", "k", "min_demos", "max_demos", "test_episodes",
         "eval_episodes", "curve_episodes", "train_freq", "gradient_steps", "rgb_gradient_steps",
         "target_update_interval", "exploration_every", "synthesis_samples", "embed_dim", "hidden",
-        "buffer_size")},
+        "buffer_size", "episodes")},
     **{name: ("min", 0) for name in (
         "seed", "eval_every", "curve_every", "checkpoint_every", "learning_starts", "narrated_negatives",
         "later_negatives", "ablation_seeds", "sweep_seeds")},
@@ -208,7 +208,7 @@ FIELD_RULES: dict[str, tuple[str, Any]] = {
 #: Upper limits of counts, so that a typo cannot ask for days of work or all the memory.
 COUNT_LIMITS = {"videos": 10_000, "workers": 64, "n_envs": 64, "images": 1_000_000, "timesteps": 100_000_000,
                 "rgb_timesteps": 100_000_000, "min_demos": 100, "max_demos": 100, "buffer_size": 10_000_000,
-                "batch_size": 65_536, "rgb_batch_size": 65_536}
+                "batch_size": 65_536, "rgb_batch_size": 65_536, "episodes": 1_000_000}
 
 
 def check_fields(config: Any) -> None:

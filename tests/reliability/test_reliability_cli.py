@@ -137,6 +137,13 @@ CASES = [
          "is not a policy checkpoint"),
     Case("ins-video-folder", ("instruct", "put the duck in the box", "--policy", "{reward}", "--video", "{data}"),
          2, "--video"),
+    # export, record
+    Case("exp-data-missing", ("export", "--data", "{missing}", "--out", "exp"), 2, "--data"),
+    Case("exp-out-file", ("export", "--data", "{data}", "--out", "{file}"), 2, "is a file"),
+    Case("rec-episodes-0", ("record", "--out", "rec", "--random", "--episodes", "0"), 2,
+         "--episodes must be at least 1"),
+    Case("rec-seed-negative", ("record", "--out", "rec", "--random", "--seed", "-3"), 2, "--seed must be at least 0"),
+    Case("rec-policy-missing", ("record", "--out", "rec", "--policy", "{missing}"), 2, "--policy"),
     # reproduce
     Case("rep-force-unknown", ("reproduce", "--out", "rep", "--force", "nope"), 2, "--force names unknown stage"),
     Case("rep-seed-negative", ("reproduce", "--out", "rep", "--seed", "-1"), 2, "--seed must be at least 0"),
