@@ -146,7 +146,7 @@ def test_instruct_smoke(trained, tmp_path, stand_in_scorer):
     ("sentence", "message"),
     [
         ("put the zebra inside the red box", "no object called 'zebra'.*subjects for 'in': ball, can"),
-        ("put the cube under the red box", "supported relations: in, on, behind"),
+        ("put the cube under the red box", "supported relations are in, on, behind"),
         ("put the cube on the red box", "cannot use 'box' as the reference of 'on'; references for 'on': board, book"),
         ("put the cube inside the duck", "references for 'in': basket, bowl, box"),
         ("put the book left of the bowl", "cannot use 'book' as the subject"),

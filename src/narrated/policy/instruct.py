@@ -12,8 +12,10 @@ from pathlib import Path
 
 import tyro
 
+from narrated.errors import NarratedError
 
-class InstructionError(ValueError):
+
+class InstructionError(NarratedError, ValueError):
     """An instruction or policy this command cannot use (unknown object, unsupported relation, bad checkpoint)."""
 
 
@@ -68,7 +70,9 @@ def task_from_sentence(sentence: str, relations: tuple[str, ...] | None = None):
     try:
         goal = parse_goal(sentence)
     except ParseError as error:
-        raise InstructionError(f"{error}; supported relations: {', '.join(RELATIONS)}") from error
+        supported = ", ".join(RELATIONS)
+        hint = "" if supported in str(error) else f"; supported relations: {supported}"
+        raise InstructionError(f"{error}{hint}") from error
     relations = relations or RELATIONS
     if goal.relation not in relations:
         raise InstructionError(f"this policy carries out {', '.join(repr(r) for r in relations)}; {sentence!r} asks "
@@ -116,8 +120,9 @@ def instruct(config: Config, scorer=None) -> dict:
     from narrated.policy.envs.place import TEST_SEED_START, PlaceObjectEnv
     from narrated.policy.video import record_rollout, save_rollout_video
 
+    task = task_from_sentence(config.sentence)  # the sentence's own errors first
     policy = load(config.policy)
-    task = task_from_sentence(config.sentence, policy.relations)
+    task_from_sentence(config.sentence, policy.relations)
     env = PlaceObjectEnv(obs_mode=policy.obs_mode, task=task, instruction=config.sentence, **policy.env_kwargs())
     try:
         rollout = record_rollout(env, policy.act, TEST_SEED_START + config.seed, render=config.video is not None)
@@ -148,10 +153,7 @@ def run(config: Config) -> None:
     """The `narrated instruct` command."""
     from narrated.policy.envs.place import ACTIONS
 
-    try:
-        result = instruct(config)
-    except InstructionError as error:
-        raise SystemExit(f"error: {error}") from error
+    result = instruct(config)  # an InstructionError is one line from the CLI's error boundary
     print(f"instruction: {result['sentence']}")
     print(f"actions: {', '.join(ACTIONS[a] for a in result['actions'])}")
     print(f"success (ground-truth rule): {result['success']}")
