@@ -45,7 +45,8 @@ class RelationRun:
     policy_dir: str = ""
 
 
-def evaluate_relations(act, obs_mode: str, episodes: int, relations=RELATIONS, seed_start: int | None = None) -> dict:
+def evaluate_relations(act, obs_mode: str, episodes: int, relations=RELATIONS, seed_start: int | None = None,
+                       goal_encoding: str = "onehot") -> dict:
     """{(relation, split): success by the rule} of a six-relation policy, `episodes` test episodes each."""
     from narrated.policy.envs.place import TEST_SEED_START, PlaceObjectEnv
     from narrated.policy.evaluate import evaluate
@@ -53,7 +54,7 @@ def evaluate_relations(act, obs_mode: str, episodes: int, relations=RELATIONS, s
     success = {}
     for relation in relations:
         for split in SPLITS:
-            env = PlaceObjectEnv(obs_mode=obs_mode, split=split, relations=(relation,))
+            env = PlaceObjectEnv(obs_mode=obs_mode, split=split, relations=(relation,), goal_encoding=goal_encoding)
             try:
                 success[relation, split] = evaluate(act, env, episodes, seed_start or TEST_SEED_START)
             finally:
@@ -79,7 +80,8 @@ def train_relations(reward: str, seed: int, timesteps: int, output: Path, test_e
     config = TrainConfig(task="in" if specialist else "relations", obs=obs, reward=reward, timesteps=timesteps,
                          seed=seed, output=Path(output) / "policies", runs_dir=Path(output) / "runs", progress=False,
                          checkpoint_every=0, **train_overrides)
-    callback = None if specialist or not curve_every else RelationCurve(obs, curve_every, curve_episodes)
+    callback = None if specialist or not curve_every else RelationCurve(obs, curve_every, curve_episodes,
+                                                                         config.goal_encoding)
     scorer = None
     if reward == "learned" and detector is not None:
         from narrated.reward.detector import RewardDetector
@@ -96,7 +98,7 @@ def train_relations(reward: str, seed: int, timesteps: int, output: Path, test_e
             success["in", split] = evaluate(policy.act, env, test_episodes)
             env.close()
     else:
-        success = evaluate_relations(policy.act, obs, test_episodes)
+        success = evaluate_relations(policy.act, obs, test_episodes, goal_encoding=policy.goal_encoding)
     return RelationRun("specialist" if specialist else "multi", reward, seed, timesteps, success,
                        callback.curve if callback else {}, result.wall_s, str(result.policy_dir))
 
@@ -104,8 +106,8 @@ def train_relations(reward: str, seed: int, timesteps: int, output: Path, test_e
 class RelationCurve:
     """An SB3 callback factory: seen test success per relation every `every` action selections."""
 
-    def __init__(self, obs: str, every: int, episodes: int) -> None:
-        self.obs, self.every, self.episodes = obs, every, episodes
+    def __init__(self, obs: str, every: int, episodes: int, goal_encoding: str = "onehot") -> None:
+        self.obs, self.every, self.episodes, self.goal_encoding = obs, every, episodes, goal_encoding
         self.curve: dict[str, list[tuple[int, float]]] = {r: [] for r in RELATIONS}
 
     def make(self):
@@ -121,7 +123,7 @@ class RelationCurve:
                 if self.num_timesteps % outer.every < self.training_env.num_envs:
                     for relation in RELATIONS:
                         success = evaluate_relations(sb3_actor(self.model), outer.obs, outer.episodes, (relation,),
-                                                     TEST_SEED_START)[relation, "seen"]
+                                                     TEST_SEED_START, outer.goal_encoding)[relation, "seen"]
                         outer.curve[relation].append((self.num_timesteps // EPISODE_STEPS, success))
                         self.logger.record(f"eval/test_success_seen/{relation}", success)
                 return True

@@ -319,7 +319,8 @@ def run(config: Config) -> None:
     if config.task == "relations":
         from narrated.policy.table2b import evaluate_relations
 
-        for (relation, split), success in evaluate_relations(policy.act, config.obs, 30).items():
+        measured = evaluate_relations(policy.act, config.obs, 30, goal_encoding=policy.goal_encoding)
+        for (relation, split), success in measured.items():
             print(f"test success ({relation}, {split}, 30 episodes): {success:.2f}")
         return
     for split in ("seen", "unseen"):
