@@ -158,3 +158,14 @@ def test_embedding_goal_encoding_reads_the_instruction(tmp_path):
     assert policy.goal_encoding == "embedding" and policy.env_kwargs()["goal_encoding"] == "embedding"
     with pytest.raises(ValueError, match="needs relations"):
         PlaceObjectEnv(goal_encoding="embedding")
+
+
+def test_table2b_writes_a_row_per_relation_and_split(tmp_path):
+    from narrated.policy.benchmark import Config, run
+
+    run(Config(task="relations", obs=("object",), rewards=("oracle",), seeds=(0,), relations_timesteps=60,
+               timesteps=60, test_episodes=1, curve_every=0, output=tmp_path))
+    rows = (tmp_path / "table2b.csv").read_text().splitlines()
+    assert len(rows) == 1 + 2 * len(RELATIONS) + 2  # header, the six-relation run, the "in" specialist
+    table = (tmp_path / "table2b.md").read_text()
+    assert "six relations (R_gt)" in table and '"in" specialist (R_gt)' in table and "(1 seed)" in table

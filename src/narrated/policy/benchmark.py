@@ -34,6 +34,8 @@ class Config:
     """--task relations: action selections per six-relation run (the specialist gets --timesteps)."""
     specialist: bool = True
     """--task relations: also train the "in" specialist (PlaceObject-v0) for the comparison."""
+    relation_weights: tuple[float, ...] | None = None
+    """--task relations: sampling weights of in, on, behind, in front of, left of, right of (None: uniform)."""
     obs: tuple[str, ...] = ("object", "rgb")
     """Networks to train: object (ObjectPolicyNet) and/or rgb (RGBPolicyNet)."""
     rewards: tuple[str, ...] = ("oracle", "learned")
@@ -84,7 +86,8 @@ def run(config: Config) -> None:
         obs = config.obs[0] if len(config.obs) == 1 else "object"
         run_table(config.rewards, config.seeds, config.relations_timesteps, config.timesteps, out,
                   config.test_episodes, config.curve_every, config.curve_episodes, config.workers,
-                  specialist=config.specialist, obs=obs, shaping_scale=config.shaping_scale)
+                  specialist=config.specialist, obs=obs, shaping_scale=config.shaping_scale,
+                  relation_weights=config.relation_weights)
         return
     jobs = [(obs, reward, True, seed) for obs in config.obs for reward in config.rewards for seed in config.seeds]
     if config.ablation:

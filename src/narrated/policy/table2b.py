@@ -152,8 +152,9 @@ def run_table(rewards, seeds, timesteps: int, specialist_timesteps: int, output:
                  curve_every=curve_every, curve_episodes=curve_episodes, **train_overrides)
             for reward in rewards for seed in seeds]
     if specialist:
+        overrides = {k: v for k, v in train_overrides.items() if k != "relation_weights"}
         jobs += [dict(reward=reward, seed=seed, timesteps=specialist_timesteps, output=output,
-                      test_episodes=test_episodes, obs=obs, specialist=True, **train_overrides)
+                      test_episodes=test_episodes, obs=obs, specialist=True, **overrides)
                  for reward in rewards for seed in seeds]
     started, runs, failures = time.time(), [], []
     with multiprocessing.get_context("spawn").Pool(workers, maxtasksperchild=1) as pool:

@@ -52,6 +52,9 @@ DIRECTIONS = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
 SUBJECTS = {"seen": ("cube", "ball", "orange", "lego", "mug", "duck"), "unseen": ("can", "domino", "teddy")}
 CONTAINERS = {"seen": ("box", "bowl"), "unseen": ("basket",)}
 TEST_SEED_START = 1_000_000_000
+#: Episodes from here are where settings are chosen (validation): training draws its seeds uniformly below
+#: `TEST_SEED_START`, so a few thousand training episodes meet a given validation seed with probability ~1e-5.
+VALIDATION_SEED_START = 500_000_000
 SPLITS = ("seen", "unseen")
 
 DIRECTIONAL_REFERENCES = {
