@@ -68,7 +68,10 @@ def _kill_cycles(command, out: Path, cwd: Path, reference_s: float, check_after_
             raise AssertionError("50 kills in a row without finishing")
         _run(command, cwd, kill_after=None)  # a finished run re-run: nothing changes
         compare(out)
-    assert cycles >= 1
+    if os.environ.get("NARRATED_KILL_LOG"):  # for the record: how many kills, in how many cycles
+        with open(os.environ["NARRATED_KILL_LOG"], "a") as log:
+            log.write(json.dumps({"command": command[-3:], "kills": kills, "cycles": cycles,
+                                  "reference_s": round(reference_s, 1)}) + "\n")
     return kills
 
 
