@@ -16,12 +16,21 @@ Measured:
   recognised utterance start; the median over all cues. Also how many scripts got exactly as many
   utterances as cues.
 * Goal accuracy through ASR: the rule parser's goal of each recognised utterance (matched to the true
-  cue by time) equal to the goal of the true utterance.
+  cue by time) equal to the goal of the true utterance: exactly (subject and object phrases as said),
+  and as catalogue objects (the assets the phrases name, and the relation: what training needs).
+* With ``--drop``, utterances whose goal is uncertain (`narrated.demos.asr_goals.judge`: unparseable,
+  naming no known object, or a word heard with probability below ``--min-probability``) are dropped:
+  the fraction dropped, and the goal accuracy over the utterances kept.
+
+``--hints`` biases the decoder with the object names and relation phrases (prompt and hot words,
+`narrated.demos.asr_goals.decoder_hints`); ``--correct`` repairs the recognised text against the lexicon
+(`narrated.demos.asr_goals.correct_text`). Tune on other seeds than the reported ones (``--seed``).
 
 Usage::
 
     python benchmarks/asr_accuracy.py [--scripts 6] [--utterances 10] [--model bundled]
-        [--prompt none|default|catalogue] [--no-vad]
+        [--prompt none|default|catalogue] [--no-vad] [--hints] [--correct] [--drop [--min-probability P]]
+        [--seed S]
 """
 
 from __future__ import annotations
@@ -35,7 +44,8 @@ from pathlib import Path
 
 import numpy as np
 
-from narrated.demos.asr import BUNDLED, DEFAULT_PROMPT, transcribe
+from narrated.demos.asr import BUNDLED, DEFAULT_PROMPT, transcribe_scored
+from narrated.demos.asr_goals import DEFAULT_MIN_PROBABILITY
 from narrated.demos.format import Cue
 from narrated.demos.transcripts import DEFAULT_PAUSE, extend_cues
 from narrated.language import ParseError, parse_goal, tokenize
@@ -96,32 +106,76 @@ def prompt_text(kind: str) -> str | None:
     return f"{DEFAULT_PROMPT} Objects: {', '.join(names)}."
 
 
+def catalogue_goal(goal):
+    """(asset of the subject, relation, asset of the object), or None when a phrase names no asset."""
+    from narrated.sim.assets import lookup
+
+    if goal is None:
+        return None
+    subject, obj = lookup(goal.subject), lookup(goal.object)
+    return None if subject is None or obj is None else (subject.name, goal.relation, obj.name)
+
+
+def recognise(wav: Path, duration: float, args: argparse.Namespace) -> tuple[list[Cue], list, float]:
+    """The recognised utterances (corrected with --correct), their judgements (None without --drop), seconds."""
+    from narrated.demos.asr_goals import decoder_hints, judge
+
+    started = time.perf_counter()
+    prompt, hotwords = decoder_hints() if args.hints else (prompt_text(args.prompt), None)
+    hotwords = hotwords if args.hotwords else None
+    options = {"cpu_threads": args.threads, "initial_prompt": prompt, "vad": not args.no_vad, "hotwords": hotwords}
+    scored = transcribe_scored(wav, model=args.model, pause=args.pause, **options)
+    seconds = time.perf_counter() - started
+    cues = extend_cues([cue for cue, _ in scored], duration) if scored else []
+    judgements = [judge(cue.text, probabilities if args.drop else (), min_probability=args.min_probability,
+                        correct=args.correct) for cue, (_, probabilities) in zip(cues, scored, strict=True)]
+    if args.correct:
+        cues = [Cue(c.start, c.end, j.text) for c, j in zip(cues, judgements, strict=True)]
+    return cues, (judgements if args.drop else [None] * len(cues)), seconds
+
+
 def measure_script(cues: list[Cue], duration: float, wav: Path, args: argparse.Namespace) -> dict:
     """Recognise one spoken script and compare it with its cues."""
-    started = time.perf_counter()
-    options = {"cpu_threads": args.threads, "initial_prompt": prompt_text(args.prompt), "vad": not args.no_vad}
-    recognised = transcribe(wav, model=args.model, pause=args.pause, **options)
-    seconds = time.perf_counter() - started
-    recognised = extend_cues(recognised, duration) if recognised else []
+    recognised, judgements, seconds = recognise(wav, duration, args)
     truth_words = [w for cue in cues for w in tokenize(cue.text)]
     heard_words = [w for cue in recognised for w in tokenize(cue.text)]
-    boundaries, goals = [], []
+    boundaries, goals, catalogue_goals, dropped = [], [], [], []
     for cue in cues:
         if recognised:
             boundaries.append(min(abs(r.start - cue.start) for r in recognised))
-        overlap = [(min(r.end, cue.end) - max(r.start, cue.start), r) for r in recognised]
+        overlap = [(min(r.end, cue.end) - max(r.start, cue.start), i) for i, r in enumerate(recognised)]
         best = max(overlap, key=lambda pair: pair[0], default=(0.0, None))[1]
         truth_goal = goal_or_none(cue.text)
         if truth_goal is not None:
-            goals.append(best is not None and goal_or_none(best.text) == truth_goal)
+            judged = judgements[best] if best is not None else None
+            dropped.append(best is None or (judged is not None and judged.goal is None))
+            heard = goal_or_none(recognised[best].text) if best is not None else None
+            goals.append(heard == truth_goal)
+            catalogue_goals.append(heard is not None and catalogue_goal(heard) == catalogue_goal(truth_goal))
     return {
         "errors": word_errors(truth_words, heard_words),
         "words": len(truth_words),
         "boundaries": boundaries,
         "goals": goals,
+        "catalogue_goals": catalogue_goals,
+        "dropped": dropped,
         "count_matches": len(recognised) == len(cues),
         "seconds": seconds,
     }
+
+
+def report_goals(results: list[dict]) -> None:
+    """Catalogue-goal accuracy over all utterances, and (with --drop) over those kept, and the fraction dropped."""
+    rows = [(g, c, d) for r in results for g, c, d in zip(r["goals"], r["catalogue_goals"], r["dropped"], strict=True)]
+    n = len(rows)
+    print(f"goal as catalogue objects + relation: {sum(c for _, c, _ in rows)}/{n} = "
+          f"{sum(c for _, c, _ in rows) / n:.1%}")
+    kept = [(g, c) for g, c, d in rows if not d]
+    print(f"dropped as uncertain: {n - len(kept)}/{n} = {(n - len(kept)) / n:.1%}")
+    if kept:
+        print(f"kept utterances: goal exact {sum(g for g, _ in kept)}/{len(kept)} = "
+              f"{sum(g for g, _ in kept) / len(kept):.1%}; catalogue objects + relation "
+              f"{sum(c for _, c in kept)}/{len(kept)} = {sum(c for _, c in kept) / len(kept):.3f}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -132,6 +186,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--pause", type=float, default=DEFAULT_PAUSE, help="pause (s) that ends an utterance")
     parser.add_argument("--prompt", choices=("none", "default", "catalogue"), default="default", help="decoder prompt")
     parser.add_argument("--no-vad", action="store_true", help="decode without the voice-activity filter")
+    parser.add_argument("--hints", action="store_true", help="prompt and hot words from object names and relations")
+    parser.add_argument("--hotwords", action="store_true", help="with --hints: also faster-whisper hot words (slow)")
+    parser.add_argument("--correct", action="store_true", help="repair recognised text against the lexicon")
+    parser.add_argument("--drop", action="store_true", help="drop utterances whose goal is uncertain")
+    parser.add_argument("--min-probability", type=float, default=DEFAULT_MIN_PROBABILITY,
+                        help="with --drop: lowest word probability of a kept utterance")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--threads", type=int, default=1)
     args = parser.parse_args(argv)
@@ -153,7 +213,9 @@ def main(argv: list[str] | None = None) -> int:
     goals = [g for r in results for g in r["goals"]]
     asr_seconds = sum(r["seconds"] for r in results)
     print(
-        f"model {args.model}; pause {args.pause} s; prompt {args.prompt}; vad {not args.no_vad}; threads {args.threads}"
+        f"model {args.model}; pause {args.pause} s; prompt {'hints' if args.hints else args.prompt}; "
+        f"vad {not args.no_vad}; threads {args.threads}; correct {args.correct}; "
+        f"drop {f'below p {args.min_probability:g}' if args.drop else False}; seed {args.seed}"
     )
     print(f"audio: {args.scripts} scripts x {args.utterances} utterances, {audio_seconds:.0f} s in all")
     print(f"WER: {errors}/{words} = {errors / words:.3f}")
@@ -165,6 +227,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"scripts cut into as many utterances as cues: {sum(r['count_matches'] for r in results)}/{len(results)}")
     if goals:
         print(f"goal exact match through ASR (rule parser): {sum(goals)}/{len(goals)} = {sum(goals) / len(goals):.1%}")
+        report_goals(results)
     print(
         f"recognition: {asr_seconds:.1f} s for {audio_seconds:.0f} s of audio"
         f" ({audio_seconds / asr_seconds:.1f}x real time)"

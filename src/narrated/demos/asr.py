@@ -14,6 +14,7 @@ from __future__ import annotations
 import functools
 import importlib.util
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 from narrated.demos.format import Cue, DatasetError
@@ -34,6 +35,13 @@ _MODEL_FILES = ("model.bin", "config.json")
 
 class ASRError(DatasetError):
     """Speech recognition cannot run on this input or this installation; the message says what to do."""
+
+
+@dataclass(frozen=True)
+class HeardWord(Word):
+    """A recognised word with the recogniser's probability of it (in [0, 1])."""
+
+    probability: float = 1.0
 
 
 def bundled_model_path() -> Path | None:
@@ -115,7 +123,8 @@ def transcribe_words(
     compute_type: str = "int8",
     initial_prompt: str | None = DEFAULT_PROMPT,
     vad: bool = True,
-) -> list[Word]:
+    hotwords: str | None = None,
+) -> list[HeardWord]:
     """Recognise the speech of a video or audio file, word by word.
 
     Args:
@@ -130,9 +139,11 @@ def transcribe_words(
         vad: skip silence with faster-whisper's Silero voice-activity filter before decoding. Word times
             then never stretch over a silence, so pauses cut utterances reliably and the first word of
             the file is not stamped at 0 s.
+        hotwords: words or phrases to favour while decoding (faster-whisper's ``hotwords``), e.g. the
+            scene's object names (`narrated.demos.asr_goals.decoder_hints`).
 
     Returns:
-        The words with start and end times in seconds.
+        The words with start and end times in seconds and their probabilities.
 
     Raises:
         ASRError: faster-whisper or the model is missing, the file cannot be decoded, or it has no audio.
@@ -150,8 +161,10 @@ def transcribe_words(
             initial_prompt=initial_prompt or None,
             vad_filter=vad,
             vad_parameters={"min_silence_duration_ms": 400, "speech_pad_ms": 200} if vad else None,
+            hotwords=hotwords or None,
         )
-        return [Word(float(w.start), float(w.end), w.word) for segment in segments for w in (segment.words or [])]
+        return [HeardWord(float(w.start), float(w.end), w.word, float(w.probability))
+                for segment in segments for w in (segment.words or [])]
     except Exception as error:  # PyAV decoding errors surface while iterating the segments
         raise ASRError(f"{media_path}: speech recognition failed ({type(error).__name__}: {error})") from error
 
@@ -171,3 +184,16 @@ def transcribe(
         One cue per utterance, timed to its words.
     """
     return cues_from_words(transcribe_words(media_path, model=model, **options), pause=pause)
+
+
+def transcribe_scored(
+    media_path: str | os.PathLike, model: str = BUNDLED, pause: float = DEFAULT_PAUSE, **options
+) -> list[tuple[Cue, list[float]]]:
+    """Like `transcribe`, with the probability of each word of each utterance.
+
+    Returns:
+        (cue, word probabilities) per utterance.
+    """
+    words = transcribe_words(media_path, model=model, **options)
+    cues = cues_from_words(words, pause=pause)
+    return [(cue, [w.probability for w in words if cue.start - 1e-6 <= w.start < cue.end + 1e-6]) for cue in cues]

@@ -66,6 +66,14 @@ class Config:
     """Id of the video in the dataset; defaults to the file name without its suffix."""
     overwrite: bool = False
     """Replace --out if it already holds files."""
+    objects: tuple[str, ...] = ()
+    """With --asr: the scene's objects ("red mug" "blue bowl"): the recogniser is primed with them and a goal
+    must name them (default: the catalogue's names)."""
+    asr_goals: bool = True
+    """With --asr: repair the recognised text against the lexicon and drop utterances whose goal is uncertain
+    (unparseable, naming no known object, or heard with low probability); they are counted, not trained on."""
+    min_probability: float = 0.1
+    """With --asr-goals: drop an utterance when a word of its goal was heard with a lower probability."""
     detector: str | None = None
     """Fill the frames' boxes with an open-vocabulary detector: "owlv2" or "owlv2:MODEL" (a hub id or a local
     folder; see `narrated detect`). Default: none, boxes stay empty."""
@@ -101,6 +109,7 @@ def run(config: Config) -> None:
         f"wrote {summary['out']}: {summary['n_frames']} frames at {summary['fps']:g} fps, "
         f"{summary['cues']} utterances, {summary['demos']} demonstrations, "
         f"{summary['parsed']} parsed into goals, {summary['unparsed']} skipped (unparseable)"
+        + (f", {len(summary['dropped'])} recognised utterances dropped as uncertain" if config.asr else "")
     )
     if summary.get("detection"):
         from narrated.detect.command import summary_line
@@ -132,7 +141,8 @@ def ingest(config: Config) -> dict[str, Any]:
     _check_out(out, config.overwrite)
     info = probe_video(video)
     detector = _build_detector(config)  # before recognition: missing weights fail fast
-    cues = narration_cues(config, video, info)
+    dropped: list[dict[str, Any]] = []
+    cues = narration_cues(config, video, info, dropped)
     vid = plain_name(config.video_id or re.sub(r"[^A-Za-z0-9_.-]+", "_", video.stem), "--video-id")
     out.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.ingest-", dir=out.parent))
@@ -162,6 +172,7 @@ def ingest(config: Config) -> dict[str, Any]:
         "parsed": parsed,
         "unparsed": len(demos) - parsed,
         "detection": detection,
+        "dropped": dropped,
     }
 
 
@@ -201,24 +212,56 @@ def probe_video(path: Path) -> VideoInfo:
     return VideoInfo(int(n_frames), fps, int(width), int(height), bool(meta.get("audio_codec")))
 
 
-def narration_cues(config: Config, video: Path, info: VideoInfo) -> list[Cue]:
-    """The checked (and, with `Config.extend`, stretched) cues of the narration."""
+def narration_cues(config: Config, video: Path, info: VideoInfo, dropped: list | None = None) -> list[Cue]:
+    """The checked (and, with `Config.extend`, stretched) cues of the narration.
+
+    With --asr and `Config.asr_goals`, recognised utterances are corrected against the lexicon and those
+    whose goal is uncertain are removed after stretching (their frames then belong to no demonstration);
+    each is appended to `dropped` as {start, heard, reason}.
+    """
     from narrated.demos.transcripts import extend_cues, read_transcript, validate_cues
 
     if config.transcript is not None:
         cues = read_transcript(config.transcript, duration=info.duration, pause=config.pause)
     else:
-        from narrated.demos.asr import ASRError, transcribe
+        from narrated.demos.asr import ASRError, transcribe_scored
 
         if not info.has_audio:
             raise ASRError(f"{video}: has no audio track to recognise; pass --transcript FILE instead of --asr")
-        heard = transcribe(video, model=config.model, pause=config.pause, initial_prompt=config.asr_prompt)
+        prompt = config.asr_prompt
+        if config.asr_goals:
+            from narrated.demos.asr_goals import object_names
+
+            prompt = f"{prompt} Objects: {', '.join(object_names(config.objects))}.".strip()
+        scored = transcribe_scored(video, model=config.model, pause=config.pause, initial_prompt=prompt)
         # The audio track may run a little past the last frame; speech there narrates nothing visible.
-        heard = [Cue(c.start, min(c.end, info.duration), c.text) for c in heard if c.start < info.duration - 1e-3]
-        if not heard:
+        scored = [(Cue(c.start, min(c.end, info.duration), c.text), p) for c, p in scored
+                  if c.start < info.duration - 1e-3]
+        if not scored:
             raise ASRError(f"{video}: no speech was recognised; check the audio track, or pass --transcript FILE")
-        cues = validate_cues(heard, duration=info.duration, source=f"{video} (speech recognition)")
-    return extend_cues(cues, info.duration) if config.extend else cues
+        cues = validate_cues([c for c, _ in scored], duration=info.duration, source=f"{video} (speech recognition)")
+    cues = extend_cues(cues, info.duration) if config.extend else cues
+    if config.asr and config.asr_goals:
+        cues = _keep_certain_goals(config, video, cues, [p for _, p in scored], dropped)
+    return cues
+
+
+def _keep_certain_goals(config: Config, video: Path, cues: list[Cue], probabilities: list, dropped) -> list[Cue]:
+    from narrated.demos.asr import ASRError
+    from narrated.demos.asr_goals import judge
+
+    kept = []
+    for cue, heard in zip(cues, probabilities, strict=True):
+        verdict = judge(cue.text, heard, config.objects or None, config.min_probability)
+        if verdict.goal is not None:
+            kept.append(Cue(cue.start, cue.end, verdict.text))
+        elif dropped is not None:
+            dropped.append({"start": cue.start, "heard": cue.text, "reason": verdict.reason})
+    if not kept:
+        raise ASRError(f"{video}: none of the {len(cues)} recognised utterances names a certain goal (first: "
+                       f"{cues[0].text!r}); pass --transcript FILE, name the scene's objects with --objects, "
+                       "or keep every utterance with --no-asr-goals")
+    return kept
 
 
 def _check_out(out: Path, overwrite: bool) -> None:
