@@ -141,11 +141,11 @@ def test_failed_export_leaves_nothing(exported, tmp_path, monkeypatch):
     source, _, _ = exported
     calls, copy = [], lerobot._copy_video_stream
 
-    def broken(source_video, target):
+    def broken(source_video, target, keyframe_interval=None):
         calls.append(target)
         if len(calls) == 2:
             raise LeRobotError("simulated failure of the second video")
-        copy(source_video, target)
+        copy(source_video, target, keyframe_interval)
 
     monkeypatch.setattr(lerobot, "_copy_video_stream", broken)
     with pytest.raises(LeRobotError, match="simulated"):
@@ -185,3 +185,23 @@ def test_wrong_kind_of_folder_is_named(exported, tmp_path):
     with pytest.raises(LeRobotError, match="is a narrated dataset, not a LeRobot one"):
         ingest(IngestConfig(video=str(source), out=tmp_path / "y"))
     assert list(tmp_path.iterdir()) == []
+
+
+def test_keyframe_interval_reencodes_for_random_access(exported, tmp_path):
+    import av
+
+    from narrated.demos.format import read_video_frames
+
+    source, out, _ = exported
+    export(ExportConfig(data=source, out=tmp_path / "gop", keyframe_interval=2))
+    data = NVDDataset(source)
+    vid = data.video_ids[0]
+    video = tmp_path / "gop" / "videos" / VIDEO_KEY / "chunk-000" / "file-000.mp4"
+    with av.open(str(video)) as container:
+        keyframes = [p.is_keyframe for p in container.demux(video=0) if p.size]
+    assert len(keyframes) == data.episode(vid)["n_frames"] and sum(keyframes) == pytest.approx(len(keyframes) / 2, 1)
+    again, original = list(read_video_frames(video)), list(data.read_frames(vid))
+    assert len(again) == len(original)
+    assert np.mean([np.abs(a.astype(int) - b).mean() for a, b in zip(again, original, strict=True)]) < 3
+    with pytest.raises(ValueError, match="--keyframe-interval must be at least 1"):
+        export(ExportConfig(data=source, out=tmp_path / "bad", keyframe_interval=0))

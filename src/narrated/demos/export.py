@@ -29,6 +29,17 @@ class Config:
     """The format: "lerobot" (LeRobot dataset, codebase version v3.0, as `LeRobotDataset` reads it)."""
     overwrite: bool = False
     """Replace --out if it already holds files (only once the new dataset is complete)."""
+    keyframe_interval: int | None = None
+    """None: copy the H.264 video streams as they are (decoded frames equal the source's). N: re-encode them
+    with a keyframe every N frames (LeRobot's own encoder uses 2): faster random access in training, frames
+    about one grey level off."""
+
+    def validate(self) -> None:
+        """Cross-field checks (the CLI calls this before work starts)."""
+        from narrated.errors import at_least
+
+        if self.keyframe_interval is not None:
+            at_least("keyframe_interval", self.keyframe_interval, 1)
 
 
 def run(config: Config) -> None:
@@ -57,4 +68,5 @@ def export(config: Config) -> dict[str, Any]:
         from narrated.errors import ConfigError
 
         raise ConfigError(f"--format must be one of {', '.join(FORMATS)}; got {config.format!r}")
-    return export_lerobot(config.data, config.out, config.overwrite)
+    config.validate()
+    return export_lerobot(config.data, config.out, config.overwrite, config.keyframe_interval)

@@ -100,8 +100,14 @@ def state_names(found: Contents) -> list[str]:
 # ---------------------------------------------------------------------------------------------- writing
 
 
-def write_lerobot(dataset: NVDDataset, root: Path) -> dict[str, Any]:
+def write_lerobot(dataset: NVDDataset, root: Path, keyframe_interval: int | None = None) -> dict[str, Any]:
     """Write `dataset` as a LeRobot v3.0 dataset into the (empty) folder `root`.
+
+    Args:
+        dataset: the NVD dataset.
+        root: the folder to fill.
+        keyframe_interval: None: copy the H.264 streams as they are (frames exact); N: re-encode them
+            with a keyframe every N frames (LeRobot's own encoder uses 2), for faster random access.
 
     Returns:
         A summary: ``episodes``, ``frames``, ``tasks``, ``videos``, ``lacking``, ``unparsed``.
@@ -123,7 +129,7 @@ def write_lerobot(dataset: NVDDataset, root: Path) -> dict[str, Any]:
         table, rows = _video_rows(dataset, vid, found, tasks, len(episodes), total)
         _write_parquet(root / DATA_PATH.format(chunk_index=chunk, file_index=file), table)
         video = root / VIDEO_PATH.format(video_key=VIDEO_KEY, chunk_index=chunk, file_index=file)
-        _copy_video_stream(dataset.video_path(vid), video)
+        _copy_video_stream(dataset.video_path(vid), video, keyframe_interval)
         stats.add_table(table)
         stats.add_frames(dataset.read_frames(vid), {f for row in rows for f in range(*row["_span"])})
         for row in rows:
@@ -242,13 +248,16 @@ def _arrow_columns(columns: dict[str, list], found: Contents) -> dict[str, Any]:
     return out
 
 
-def _copy_video_stream(source: Path, target: Path) -> None:
-    """Copy the video stream of `source` into a new mp4 (no re-encoding, audio dropped)."""
+def _copy_video_stream(source: Path, target: Path, keyframe_interval: int | None = None) -> None:
+    """Copy the video stream of `source` into a new mp4 (audio dropped): as it is, or re-encoded to H.264
+    with a keyframe every `keyframe_interval` frames (faster random access, no longer pixel-exact)."""
     import imageio_ffmpeg
 
     target.parent.mkdir(parents=True, exist_ok=True)
+    codec = ["-c", "copy"] if keyframe_interval is None else [
+        "-c:v", "libx264", "-g", str(keyframe_interval), "-crf", "18", "-preset", "veryfast", "-pix_fmt", "yuv420p"]
     command = [imageio_ffmpeg.get_ffmpeg_exe(), "-v", "error", "-y", "-i", str(source), "-map", "0:v:0",
-               "-c", "copy", "-an", str(target)]
+               *codec, "-an", str(target)]
     result = subprocess.run(command, capture_output=True, text=True)
     if result.returncode != 0:
         detail = result.stderr.strip().splitlines()[-1] if result.stderr.strip() else f"exit {result.returncode}"
@@ -402,7 +411,8 @@ class _Stats:
         return out
 
 
-def export_lerobot(data: Path, out: Path, overwrite: bool = False) -> dict[str, Any]:
+def export_lerobot(data: Path, out: Path, overwrite: bool = False, keyframe_interval: int | None = None
+                   ) -> dict[str, Any]:
     """Export the NVD dataset `data` as a LeRobot v3.0 dataset at `out`, atomically.
 
     Built in a temporary folder beside `out` and renamed onto it at the end: on any error nothing is
@@ -422,7 +432,7 @@ def export_lerobot(data: Path, out: Path, overwrite: bool = False) -> dict[str, 
     out.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.export-", dir=out.parent))
     try:
-        summary = write_lerobot(dataset, staging)
+        summary = write_lerobot(dataset, staging, keyframe_interval)
         read_lerobot(staging)  # the folder must pass our own reader's checks before it takes the name
         _move_into_place(staging, out, overwrite)
     finally:
