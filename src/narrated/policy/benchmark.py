@@ -36,6 +36,8 @@ class Config:
     """--task relations: also train the "in" specialist (PlaceObject-v0) for the comparison."""
     relation_weights: tuple[float, ...] | None = None
     """--task relations: sampling weights of in, on, behind, in front of, left of, right of (None: uniform)."""
+    detector: Path | None = None
+    """--task relations: the reward detector folder of R_d (None: the one shipped in the package)."""
     obs: tuple[str, ...] = ("object", "rgb")
     """Networks to train: object (ObjectPolicyNet) and/or rgb (RGBPolicyNet)."""
     rewards: tuple[str, ...] = ("oracle", "learned")
@@ -87,7 +89,8 @@ def run(config: Config) -> None:
         run_table(config.rewards, config.seeds, config.relations_timesteps, config.timesteps, out,
                   config.test_episodes, config.curve_every, config.curve_episodes, config.workers,
                   specialist=config.specialist, obs=obs, shaping_scale=config.shaping_scale,
-                  relation_weights=config.relation_weights)
+                  relation_weights=config.relation_weights, detector=None if config.detector is None
+                  else str(config.detector))
         return
     jobs = [(obs, reward, True, seed) for obs in config.obs for reward in config.rewards for seed in config.seeds]
     if config.ablation:
