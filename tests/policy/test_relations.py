@@ -169,3 +169,15 @@ def test_table2b_writes_a_row_per_relation_and_split(tmp_path):
     assert len(rows) == 1 + 2 * len(RELATIONS) + 2  # header, the six-relation run, the "in" specialist
     table = (tmp_path / "table2b.md").read_text()
     assert "six relations (R_gt)" in table and '"in" specialist (R_gt)' in table and "(1 seed)" in table
+
+
+def test_shipped_policy_carries_out_every_relation():
+    # the package's default policy is the six-relation one and does what it is told on fixed test layouts
+    # (a policy of random weights lands in the goal relation about a third of the time, directional ones included)
+    from narrated.policy.instruct import load
+    from narrated.policy.table2b import evaluate_relations
+
+    policy = load(None)
+    assert policy.task == "relations" and policy.obs_mode == "object"
+    success = evaluate_relations(policy.act, "object", 4)
+    assert sum(success.values()) / len(success) >= 0.8, success
