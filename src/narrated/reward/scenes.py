@@ -184,7 +184,7 @@ class PairRenderer:
 
     def _target(self, ref: int, spec: AssetSpec, placement: str, rng: np.random.Generator, distance):
         scene = self.scene
-        low, high = (np.asarray(v) for v in scene._p.getAABB(ref, physicsClientId=scene.client))
+        low, high = scene.aabb(ref)
         centre = (low + high) / 2
         if placement == "in":
             spread = 0.3 * min(spec.dims[0], spec.dims[1])
