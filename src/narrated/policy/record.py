@@ -1,13 +1,14 @@
 """`narrated record`: policy rollouts of a narrated Gymnasium env, written as a Minari dataset.
 
-Each episode is one instructed rollout: the env (``gym.make(--env-id)``: any registered ``narrated/`` env
-id; by default the policy's task's, ``narrated/PlaceObject-v0`` or ``narrated/PlaceRelation-v0``) is reset with a test-episode seed (from
-``TEST_SEED_START`` + ``--seed`` on, so rollouts never replay training layouts) and stepped with the
-greedy actions of ``--policy`` (a `narrated train-policy` checkpoint, `load_policy`) or, with
-``--random``, with actions drawn from a seeded generator. Minari's `DataCollector` records observations
-(object features or the RGB dict), actions, rewards and, per step, the instruction ``sentence``, the
-episode seed, the step and whether the episode succeeded by the ground-truth rule (`RecordStepData`).
-The env's spec is stored, so ``dataset.recover_environment()`` rebuilds the same env.
+Each episode is one instructed rollout: the env (``gym.make(--env-id)``: any registered ``narrated/``
+env id; by default the policy's task's, ``narrated/PlaceObject-v0`` or ``narrated/PlaceRelation-v0``) is
+reset with a test-episode seed (from ``TEST_SEED_START`` + ``--seed`` on, so rollouts never replay
+training layouts) and stepped with the greedy actions of ``--policy`` (a `narrated train-policy`
+checkpoint, `load_policy`) or, with ``--random``, with actions drawn from a seeded generator. Minari's
+`DataCollector` records observations (object features or the RGB dict), actions, rewards and, per step,
+the instruction ``sentence``, the episode seed, the step and whether the episode succeeded by the
+ground-truth rule (`RecordStepData`). The env's spec is stored, so ``dataset.recover_environment()``
+rebuilds the same env.
 
 Minari keeps datasets under ``MINARI_DATASETS_PATH``: this command points it at a temporary folder
 beside ``--out`` while it records and renames that folder onto ``--out`` at the end, so nothing is
