@@ -20,9 +20,9 @@ kinematic and collides with nothing, so its joint angles change nothing in the e
 own IK folds the elbow down beside the held subject and the front finger covers it. ``display_arm=False``
 shows the env's joints.
 
-The camera (`viewing_camera`): eye `VIEW_EYE` looking at `VIEW_TARGET`, 15 degrees round from the
-default camera's side (+x) and 25 degrees above the table, its field of view fitted so the workspace
-region plus margins, from the table to the gripper (`view_extent`), fills the 16:9 frame. Chosen by
+The camera (`viewing_camera`): eye `VIEW_EYE` looking at `VIEW_TARGET`, on the default camera's side
+(+x, facing the robot) 0.8 m away and 25 degrees above the horizontal, its field of view fitted so the
+workspace region plus margins, from the table to the gripper (`view_extent`), fills the 16:9 frame. Chosen by
 ``benchmarks/video_camera_search.py``: the most visible pixels of subject plus reference, with the arm
 present, over rollouts of all six relations, among the eyes within 15 degrees of the default camera's
 direction (so "left of" is image left and "behind" image up, as the sentence says), at least 25 degrees
@@ -45,7 +45,7 @@ VIDEO_SIZE = (640, 360)
 FPS = 20
 BAND = 40
 #: Chosen by benchmarks/video_camera_search.py (see the module docstring).
-VIEW_EYE = (1.051, -0.281, 0.657)
+VIEW_EYE = (0.725, 0.0, 0.488)
 VIEW_TARGET = (0.0, 0.0, 0.15)
 #: What the view must frame: the region plus these margins (x, y; m), from the table up to this height (m).
 VIEW_MARGIN = (0.06, 0.06)
