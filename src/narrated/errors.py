@@ -297,6 +297,10 @@ def check_paths(config: Any) -> None:
         rule = PATH_RULES.get(field.name)
         if rule is None or value is None or not isinstance(value, (str, os.PathLike)):
             continue
+        if str(value).startswith("file://"):  # a local folder as a URL (narrated.storage)
+            value = Path(str(value)[len("file://"):])
+        elif "://" in str(value):  # a store URL: the store checks it when the command opens it
+            continue
         kind, hint = rule
         if kind == "out":
             output_folder(field.name, value)

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from narrated.errors import ConfigError, check_fields, flag, validate_on_init
+from narrated.storage import local_folder
 
 EVAL_SEED_BASE = 1_000_000
 
@@ -29,8 +30,9 @@ EVAL_SEED_BASE = 1_000_000
 class Config:
     """Simulate narrated demonstration videos into a dataset folder."""
 
-    out: Path = Path("data/nvd")
-    """The dataset folder to write (created; a partly written one is resumed)."""
+    out: str = "data/nvd"
+    """The dataset folder to write (created; a partly written one is resumed): a path, a ``file://`` URL or
+    an fsspec store URL such as ``s3://bucket/nvd`` (see --storage-options)."""
     videos: int = 14
     """How many videos (each with 14-30 demonstrations); the paper fine-tunes on 14."""
     seed: int = 0
@@ -40,7 +42,14 @@ class Config:
     image_size: int = 128
     """Width and height of the rendered frames, in pixels."""
     workers: int = 1
-    """Processes, each with its own physics client."""
+    """Processes (or Ray tasks in flight), each with its own physics client."""
+    executor: str = "local"
+    """Where the videos are made: "local" (a process pool of --workers) or "ray" (one Ray task per video)."""
+    ray_address: str | None = None
+    """With --executor ray: "auto" (this machine's cluster), "ray://host:10001", or None for a local Ray."""
+    storage_options: str | None = None
+    """With a store URL as --out: the fsspec filesystem's options as JSON, e.g.
+    '{"client_kwargs": {"endpoint_url": "http://127.0.0.1:9000"}}' (or set AWS_ENDPOINT_URL)."""
     split: str = "seen"
     """Which assets to use: "seen" (training) or "unseen" (held out)."""
     fps: float = 10.0
@@ -65,6 +74,11 @@ class Config:
     def validate(self) -> None:
         """Raise `narrated.errors.ConfigError` for a setting out of range or inconsistent with another."""
         check_fields(self)
+        from narrated.executors import check_executor
+        from narrated.storage import parse_options
+
+        check_executor(self.executor, self.ray_address)
+        parse_options(self.storage_options)
         if self.max_demos < self.min_demos:
             raise ConfigError(f"--max-demos ({self.max_demos}) is below --min-demos ({self.min_demos}); "
                               "make --max-demos at least --min-demos")
@@ -100,7 +114,12 @@ def generate_dataset(config: Config, progress: bool = True) -> dict[str, Any]:
         raise ValueError("--videos must be at least 1")
     if config.audio and shutil.which("espeak-ng") is None:
         raise RuntimeError("--audio needs espeak-ng: install it (Debian: apt-get install espeak-ng)")
-    root = Path(config.out)
+    from narrated.executors import Resources, make_executor
+    from narrated.storage import is_remote
+
+    if is_remote(config.out):
+        return _generate_to_store(config, progress)
+    root = local_folder(config.out)
     claim_folder(root, config)
     for stale in root.rglob(".*.tmp*"):  # an atomic write that a kill cut short
         stale.unlink()
@@ -108,19 +127,17 @@ def generate_dataset(config: Config, progress: bool = True) -> dict[str, Any]:
     seeds = [config.seed + k for k in range(config.videos)]
     todo = [s for s in seeds if not _is_done(root, video_id(s), config.audio)]
     jobs = [(config, root, s) for s in todo]
-    if config.workers > 1 and len(jobs) > 1:
-        import multiprocessing
-
-        with multiprocessing.get_context("spawn").Pool(config.workers) as pool:
-            for _ in tqdm(pool.imap_unordered(_worker_job, jobs), total=len(jobs), desc="videos",
-                          disable=not progress):
-                pass
-    else:
-        for job in tqdm(jobs, desc="videos", disable=not progress):
-            _worker_job(job)
+    with make_executor(config.executor, config.workers, config.ray_address) as executor:
+        for _ in tqdm(executor.map(_worker_job, jobs, Resources(cpus=1)), total=len(jobs), desc="videos",
+                      disable=not progress):
+            pass
     episodes = [json.loads((root / "meta" / "episodes" / f"{video_id(s)}.json").read_text()) for s in seeds]
     _assemble(root, episodes)
     write_info(root, _info(config))
+    return _summary(episodes, len(seeds) - len(todo))
+
+
+def _summary(episodes: list[dict[str, Any]], skipped: int) -> dict[str, Any]:
     demos = [d for e in episodes for d in e["gt_demos"]]
     successes = sum(d["success"] for d in demos)
     return {
@@ -131,13 +148,15 @@ def generate_dataset(config: Config, progress: bool = True) -> dict[str, Any]:
         "failed": len(demos) - successes,
         "dropped": sum(e["dropped_demos"] for e in episodes),
         "replanned": sum(d["plan_attempts"] > 1 for d in demos),
-        "skipped": len(seeds) - len(todo),
+        "skipped": skipped,
     }
 
 
 #: Settings that decide what the videos are; one dataset folder holds videos of one setting only.
 SETTINGS = ("seed", "image_size", "fps", "split", "min_demos", "max_demos", "beside_distance", "beside_spread",
             "audio")
+#: Settings of how a run is carried out, not of what it makes: left out of ``meta/info.json``.
+RUN_ONLY = ("workers", "executor", "ray_address", "storage_options")
 #: What `narrated generate` writes into a dataset folder (all that `--overwrite` deletes).
 DATASET_ENTRIES = ("meta", "videos", "narration", "audio", "frames", "frames.parquet")
 
@@ -188,26 +207,95 @@ def video_id(seed: int) -> str:
     return f"video_{seed:07d}"
 
 
+def _video_files(vid: str, audio: bool) -> list[str]:
+    """The files of one finished video, relative to the dataset folder, its episode record last."""
+    audio_files = [f"audio/{vid}.wav"] if audio else []
+    return [f"narration/{vid}.vtt", *audio_files, f"videos/{vid}.mp4", f"frames/{vid}.parquet",
+            f"meta/episodes/{vid}.json"]
+
+
 def _is_done(root: Path, vid: str, audio: bool) -> bool:
-    needed = [
-        root / "meta" / "episodes" / f"{vid}.json",
-        root / "videos" / f"{vid}.mp4",
-        root / "narration" / f"{vid}.vtt",
-        root / "frames" / f"{vid}.parquet",
-    ]
-    if audio:
-        needed.append(root / "audio" / f"{vid}.wav")
-    return all(p.is_file() for p in needed)
+    return all((root / rel).is_file() for rel in _video_files(vid, audio))
 
 
 def _worker_job(job) -> None:
     config, root, seed = job
+    if isinstance(root, str):  # a store URL: make the video in a scratch folder, then upload it
+        return _store_job(config, root, seed)
     from narrated.sim import TabletopScene
 
     # A fresh physics client per video: body ids and physics then depend on the seed alone, not on
     # which worker ran which videos before, so resumed and parallel runs give the same files.
     with TabletopScene(image_size=(config.image_size, config.image_size), seed=seed) as scene:
         write_video_record(scene, config, root, seed)
+
+
+def _store_job(config: Config, url: str, seed: int) -> None:
+    """Make video `seed` in a local scratch folder and upload its files atomically, the record last."""
+    from narrated.storage import open_store
+
+    store = open_store(url, config.storage_options)
+    with tempfile.TemporaryDirectory(prefix="narrated-video-") as scratch:
+        _worker_job((config, Path(scratch), seed))
+        for rel in _video_files(video_id(seed), config.audio):
+            store.put(Path(scratch) / rel, rel)
+
+
+def _generate_to_store(config: Config, progress: bool) -> dict[str, Any]:
+    """`generate_dataset` for a store URL: the workers upload each video; the dataset-wide files are
+    assembled here in a scratch folder from the uploaded records and frame tables, then uploaded."""
+    from tqdm import tqdm
+
+    from narrated.demos.format import write_info
+    from narrated.executors import Resources, make_executor
+    from narrated.storage import open_store
+
+    store = open_store(config.out, config.storage_options)
+    seeds = [config.seed + k for k in range(config.videos)]
+    with tempfile.TemporaryDirectory(prefix="narrated-generate-") as scratch:
+        staging = Path(scratch)
+        _claim_store(store, config, staging)
+        files = store.files()
+        store.remove_stale(files)
+        todo = [s for s in seeds if not set(_video_files(video_id(s), config.audio)) <= files]
+        jobs = [(config, config.out, s) for s in todo]
+        with make_executor(config.executor, config.workers, config.ray_address) as executor:
+            for _ in tqdm(executor.map(_worker_job, jobs, Resources(cpus=1)), total=len(jobs), desc="videos",
+                          disable=not progress):
+                pass
+        for s in seeds:
+            for rel in (f"meta/episodes/{video_id(s)}.json", f"frames/{video_id(s)}.parquet"):
+                store.get(rel, staging / rel)
+        episodes = [json.loads((staging / "meta" / "episodes" / f"{video_id(s)}.json").read_text()) for s in seeds]
+        _assemble(staging, episodes)
+        write_info(staging, _info(config))
+        for rel in ("meta/episodes.jsonl", "frames.parquet", "meta/info.json"):
+            store.put(staging / rel, rel)
+    return _summary(episodes, len(seeds) - len(todo))
+
+
+def _claim_store(store, config: Config, staging: Path) -> None:
+    """`claim_folder` for a store: the store's settings are checked in `staging`; --overwrite deletes there."""
+    from narrated.errors import PathError
+
+    files = store.files()
+    names = {rel.split("/", 1)[0] for rel in files}
+    if "meta" not in names and names - set(DATASET_ENTRIES):
+        raise PathError(f"--out {config.out} holds files that are not a narrated dataset; choose an empty or new "
+                        "folder")
+    for rel in ("meta/settings.json", "meta/info.json"):
+        if rel in files:
+            store.get(rel, staging / rel)
+    previous = _previous_settings(staging)
+    try:
+        claim_folder(staging, config)
+    except PathError as error:
+        raise PathError(str(error).replace(str(staging), str(config.out))) from None
+    wanted = json.loads(json.dumps({k: getattr(config, k) for k in SETTINGS}))
+    if previous and any(k in previous and previous[k] != wanted[k] for k in SETTINGS):  # --overwrite
+        for name in DATASET_ENTRIES:
+            store.remove(name)
+    store.put(staging / "meta" / "settings.json", "meta/settings.json")
 
 
 def _teacher_config(config: Config):
@@ -325,7 +413,8 @@ def _info(config: Config) -> dict[str, Any]:
             "fov_deg": camera.fov,
             "intrinsics": camera.intrinsics.tolist(),
         },
-        "config": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(config).items() if k != "workers"},
+        "config": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(config).items()
+                   if k not in RUN_ONLY},
         "teacher": asdict(_teacher_config(config)),
         "seed": config.seed,
         "split": config.split,

@@ -1,0 +1,181 @@
+"""Where independent units of work run: local processes (the default) or Ray tasks.
+
+Every command that fans out (`narrated generate`: one video per unit; `narrated benchmark rewards`: one
+seed; `narrated benchmark policies`: one policy run) hands its units to an `Executor`:
+
+- `LocalExecutor` is the process pool the commands always used (spawned processes, one physics client
+  each); with one worker it runs the units in this process.
+- `RayExecutor` makes each unit one Ray task with its resources declared (`Resources`: CPUs, GPUs) and
+  Ray's task retries, so a worker killed mid-unit is run again. ``address=None`` starts a local Ray on
+  demand (``workers`` CPUs, no dashboard) and shuts it down afterwards; ``"auto"`` joins the cluster
+  this machine is part of; ``"ray://host:10001"`` connects through Ray Client.
+
+A unit must be a module-level function of one picklable argument whose result depends on that argument
+alone (seeded), so that where it runs never changes what it returns; `Executor.map` yields
+``(index, result)`` pairs as units finish, and callers put them back in order.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+from narrated.errors import ConfigError
+
+#: The executors `--executor` names.
+EXECUTORS = ("local", "ray")
+
+
+@dataclass(frozen=True)
+class Resources:
+    """What one unit of work needs from the node that runs it."""
+
+    cpus: float = 1.0
+    gpus: float = 0.0
+
+
+class Executor(Protocol):
+    """Runs units of work; a context manager (its resources are released on exit)."""
+
+    workers: int
+
+    def map(self, fn: Callable[[Any], Any], items: Sequence[Any],
+            resources: Resources | None = None) -> Iterator[tuple[int, Any]]:
+        """Run ``fn(item)`` for each item; yield ``(index of the item, result)`` as each finishes."""
+        ...
+
+    def __enter__(self) -> Executor: ...
+
+    def __exit__(self, *exc: object) -> None: ...
+
+
+class LocalExecutor:
+    """Today's process pool: `workers` spawned processes (or this process, for one worker).
+
+    Args:
+        workers: processes; 1 runs the units here, one after another.
+        maxtasksperchild: units a process runs before it is replaced (None: no limit); 1 gives every
+            unit a fresh interpreter, as the policy benchmarks need.
+    """
+
+    def __init__(self, workers: int = 1, maxtasksperchild: int | None = None) -> None:
+        self.workers = max(1, int(workers))
+        self.maxtasksperchild = maxtasksperchild
+
+    def __enter__(self) -> LocalExecutor:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+    def map(self, fn: Callable[[Any], Any], items: Sequence[Any],
+            resources: Resources | None = None) -> Iterator[tuple[int, Any]]:
+        """See `Executor.map`; `resources` is not needed here (the pool size is the limit)."""
+        items = list(items)
+        if self.workers == 1 or len(items) <= 1 and self.maxtasksperchild is None:
+            for index, item in enumerate(items):
+                yield index, fn(item)
+            return
+        import multiprocessing
+
+        context = multiprocessing.get_context("spawn")
+        with context.Pool(min(self.workers, len(items)), maxtasksperchild=self.maxtasksperchild) as pool:
+            yield from pool.imap_unordered(_Indexed(fn), list(enumerate(items)))
+
+
+class _Indexed:
+    """``fn`` applied to the item of an ``(index, item)`` pair, the index passed through (picklable)."""
+
+    def __init__(self, fn: Callable[[Any], Any]) -> None:
+        self.fn = fn
+
+    def __call__(self, pair: tuple[int, Any]) -> tuple[int, Any]:
+        index, item = pair
+        return index, self.fn(item)
+
+
+class RayExecutor:
+    """Each unit one Ray task, at most `workers` in flight, each retried up to `max_retries` times.
+
+    Args:
+        address: None starts a local Ray (`workers` CPUs) for the lifetime of this executor, unless Ray is
+            already initialised in this process; ``"auto"`` or ``"ray://host:10001"`` connects to a cluster.
+        workers: units in flight at once (the cluster's free CPUs decide how many really run).
+        max_retries: re-runs of a unit whose worker process died (Ray's task retries).
+    """
+
+    def __init__(self, address: str | None = None, workers: int = 1, max_retries: int = 3) -> None:
+        self.address = address or None
+        self.workers = max(1, int(workers))
+        self.max_retries = max_retries
+        self._owns = False
+
+    def __enter__(self) -> RayExecutor:
+        ray = _import_ray()
+        if not ray.is_initialized():
+            kwargs: dict[str, Any] = {"log_to_driver": False, "ignore_reinit_error": True}
+            if self.address is None:
+                kwargs.update(num_cpus=self.workers, include_dashboard=False, _node_ip_address="127.0.0.1")
+            try:
+                ray.init(address=self.address, **kwargs)
+            except ConnectionError as error:
+                raise ConfigError(f"--ray-address {self.address}: no Ray cluster answered ({error}); start one "
+                                  "with `ray start --head`, or leave --ray-address out for a local Ray") from None
+            self._owns = True
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._owns:
+            _import_ray().shutdown()
+            self._owns = False
+
+    def map(self, fn: Callable[[Any], Any], items: Sequence[Any],
+            resources: Resources | None = None) -> Iterator[tuple[int, Any]]:
+        """See `Executor.map`: one task per item with `resources` (default one CPU) declared."""
+        ray = _import_ray()
+        resources = resources or Resources()
+        task = ray.remote(fn).options(num_cpus=resources.cpus, num_gpus=resources.gpus,
+                                      max_retries=self.max_retries, retry_exceptions=False)
+        items = list(items)
+        pending: dict[Any, int] = {}
+        queue = iter(enumerate(items))
+        for index, item in queue:
+            pending[task.remote(item)] = index
+            if len(pending) >= self.workers:
+                break
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1)
+            ref = done[0]
+            index = pending.pop(ref)
+            yield index, ray.get(ref)
+            for next_index, item in queue:
+                pending[task.remote(item)] = next_index
+                break
+
+
+def _import_ray():
+    try:
+        import ray
+    except ImportError:
+        raise ConfigError("--executor ray needs Ray, which is not installed; install the extra: "
+                          "pip install -e '.[ray]'") from None
+    return ray
+
+
+def make_executor(executor: str = "local", workers: int = 1, ray_address: str | None = None,
+                  maxtasksperchild: int | None = None) -> Executor:
+    """The executor `--executor` names (`EXECUTORS`), sized by `--workers`, Ray's at `--ray-address`."""
+    check_executor(executor, ray_address)
+    if executor == "local":
+        return LocalExecutor(workers, maxtasksperchild=maxtasksperchild)
+    return RayExecutor(ray_address or os.environ.get("NARRATED_RAY_ADDRESS") or None, workers)
+
+
+def check_executor(executor: str, ray_address: str | None) -> None:
+    """Raise `ConfigError` for an unknown `--executor` or a `--ray-address` without ``--executor ray``."""
+    if executor not in EXECUTORS:
+        raise ConfigError(f"--executor {executor!r} is not one of {', '.join(EXECUTORS)}; choose one of them")
+    if ray_address and executor != "ray":
+        raise ConfigError("--ray-address is given but --executor is local; add --executor ray or drop it")

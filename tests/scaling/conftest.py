@@ -1,0 +1,49 @@
+"""Fixtures of the scale-out tests: a local Ray (2 CPUs, no dashboard) and an S3 server on 127.0.0.1 (moto)."""
+
+from __future__ import annotations
+
+import json
+import socket
+
+import pytest
+
+BUCKET = "narrated-test"
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on now."""
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+@pytest.fixture(scope="session")
+def local_ray():
+    """A local Ray with 2 CPUs for the tests of this folder, shut down after them."""
+    ray = pytest.importorskip("ray", reason="Ray is not installed (pip install -e '.[ray]')")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, _node_ip_address="127.0.0.1")
+    yield ray
+    ray.shutdown()
+
+
+@pytest.fixture(scope="session")
+def s3_server(tmp_path_factory):
+    """moto's S3 server on 127.0.0.1 with one bucket; yields the --storage-options JSON that reaches it."""
+    pytest.importorskip("s3fs", reason="s3fs is not installed (pip install -e '.[ray]')")
+    server_module = pytest.importorskip("moto.server", reason="moto[server] is not installed (pip install -e '.[ray]')")
+    mp = pytest.MonkeyPatch()
+    for name, value in {"AWS_ACCESS_KEY_ID": "testing", "AWS_SECRET_ACCESS_KEY": "testing",
+                        "AWS_DEFAULT_REGION": "us-east-1"}.items():
+        mp.setenv(name, value)
+    mp.delenv("AWS_PROFILE", raising=False)
+    port = free_port()
+    server = server_module.ThreadedMotoServer(ip_address="127.0.0.1", port=port, verbose=False)
+    server.start()
+    endpoint = f"http://127.0.0.1:{port}"
+    options = json.dumps({"client_kwargs": {"endpoint_url": endpoint}, "key": "testing", "secret": "testing"})
+    import s3fs
+
+    s3fs.S3FileSystem(**json.loads(options)).mkdir(BUCKET)
+    yield {"endpoint": endpoint, "options": options, "bucket": BUCKET}
+    server.stop()
+    mp.undo()
