@@ -149,6 +149,9 @@ def test_video_decodes_with_every_frame_and_no_temporary_left(rollout, tmp_path)
     assert decoded[0].shape == expected[0].shape
     assert np.abs(decoded[-1].astype(int) - expected[-1]).mean() < 8  # lossy, but the same picture
     assert [p.name for p in (tmp_path / "out").iterdir()] == ["rollout.mp4"]
+    plain = tmp_path / "out" / "plain.txt"
+    plain.write_text("x")
+    assert path.stat().st_mode == plain.stat().st_mode  # the umask's mode, not a private temporary's 0600
 
 
 def test_write_video_pads_odd_sizes_and_cleans_up_on_failure(tmp_path, monkeypatch):

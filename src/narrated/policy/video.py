@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import functools
 import os
-import tempfile
+import uuid
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -288,8 +288,8 @@ def write_video(frames: list[np.ndarray], path: str | Path, fps: int = FPS) -> P
     if path.suffix.lower() != ".mp4":
         raise ValueError(f"the video path must end in .mp4, got {str(path)!r}")
     path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".mp4", dir=path.parent)
-    os.close(handle)
+    # beside the target (same file system, so the rename is atomic); made by ffmpeg, so with the umask's mode
+    temporary = str(path.parent / f".{path.stem}.{uuid.uuid4().hex[:12]}.tmp.mp4")
     try:
         writer = imageio.get_writer(temporary, format="FFMPEG", fps=fps, codec="libx264", pixelformat="yuv420p",
                                     macro_block_size=1)
