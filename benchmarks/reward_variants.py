@@ -31,6 +31,7 @@ from narrated.reward.pairs import demonstration_examples  # noqa: E402
 #: key -> changes to `narrated.reward.finetune.Config`
 VARIANTS = {
     "default": {},
+    "before": {"shift": 0.0, "mined_negatives": 0},
     "ref3": {"reference_negatives": 3, "any_negatives": 0},
     "ref6": {"reference_negatives": 6, "any_negatives": 0},
     "any3": {"reference_negatives": 0, "any_negatives": 3},
@@ -47,6 +48,8 @@ VARIANTS = {
     "shift20_mined6": {"shift": 0.2, "mined_negatives": 6},
     "shift20_mined3_bce": {"shift": 0.2, "mined_negatives": 3, "score_bce": 1.0},
     "shift10_mined3_bce": {"shift": 0.1, "mined_negatives": 3, "score_bce": 1.0},
+    "shift10_minedany3": {"shift": 0.1, "mined_negatives": 3, "mined_scope": "any"},
+    "shift10_minedany3_bce": {"shift": 0.1, "mined_negatives": 3, "mined_scope": "any", "score_bce": 1.0},
 }
 
 

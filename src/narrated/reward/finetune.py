@@ -56,16 +56,19 @@ class Config:
     any_negatives: int = 0
     """Also this many from demonstrations of any pair whose narrated relation excludes this one
     (``scope="any"``)."""
-    mined_negatives: int = 0
+    mined_negatives: int = 3
     """Also, each epoch, this many negatives per last frame mined from the same reference object's
     demonstrations whose narrated relation excludes this one: those the current model scores highest
     (`narrated.reward.pairs.mined_negative_sampler`)."""
-    shift: float = 0.0
+    shift: float = 0.1
     """Each epoch, move every configuration's boxes together by up to this fraction of the image in x
     and y, and zoom them by up to as much (`narrated.reward.pairs.shifted_sampler`); 0: off."""
     score_bce: float = 0.0
     """Weight of the cross-entropy that also trains the score against the threshold
     (`narrated.reward.train.TrainSettings.score_bce`); 0: off."""
+    mined_scope: str = "reference"
+    """Where mined negatives come from: "reference" (the same kind of reference object), "any" (every
+    demonstration) or "pair" (the same two objects)."""
     later_negatives: int = 0
     """Also this many negatives per demonstration from its later frames that are not its last (arm reaching,
     lifting, carrying; `narrated.reward.pairs.later_negative_frames`). A variant, off by default: in our
@@ -193,7 +196,8 @@ def finetune(config: Config, demos=None, static=None):
                                                                          scope=scope))
         sampler = fixed_sampler(pairs)
         if config.mined_negatives > 0:
-            sampler = mined_negative_sampler(demos, with_size, model, vocab, pairs, config.mined_negatives)
+            sampler = mined_negative_sampler(demos, with_size, model, vocab, pairs, config.mined_negatives,
+                                             config.mined_scope)
     else:
         if static is None:
             path = config.static or (config.init / "static.npz" if config.init else None)

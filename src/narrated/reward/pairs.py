@@ -163,15 +163,16 @@ EXCLUSIVE = {
 }
 
 
-#: Which other demonstrations `narrated_negative_pairs` draws from: the same two objects, the same
-#: reference object with any subject, or any pair.
+#: Which other demonstrations `narrated_negative_pairs` draws from: the same two objects (matched
+#: labels), a reference of the same kind (its label's last word: "bowl" of "blue bowl") with any
+#: subject, or any pair.
 NEGATIVE_SCOPES = ("pair", "reference", "any")
 
 
 def _scope_key(pair: str, scope: str) -> str:
     if scope not in NEGATIVE_SCOPES:
         raise ValueError(f"scope must be one of {', '.join(NEGATIVE_SCOPES)}, not {scope!r}")
-    return {"pair": pair, "reference": pair.split("/")[-1], "any": ""}[scope]
+    return {"pair": pair, "reference": pair.split("/")[-1].split()[-1], "any": ""}[scope]
 
 
 def narrated_negative_pairs(demos: DemonstrationExamples, with_size: bool, per_positive: int = 3,
@@ -183,7 +184,7 @@ def narrated_negative_pairs(demos: DemonstrationExamples, with_size: bool, per_p
     `per_positive` last frames of other demonstrations of the same pair (the same matched labels) whose
     relation excludes R (`EXCLUSIVE`) are its negatives. Only the narration is read, never the
     ground truth; like the first frames they are the same objects, in another configuration.
-    ``scope="reference"`` draws them from every demonstration with the same reference object (any
+    ``scope="reference"`` draws them from every demonstration with the same kind of reference (any
     subject: "the lego is behind the bowl" shows a configuration that is not "in the bowl" whichever
     subject stands there), ``scope="any"`` from every demonstration.
     """
@@ -272,7 +273,8 @@ def _exclusive_candidates(rows: BoxExamples, segments: np.ndarray, scope: str) -
 
 
 def mined_negative_sampler(demos: DemonstrationExamples, with_size: bool, model, vocab, fixed: PairSet,
-                           per_positive: int = 3, scope: str = "reference") -> Callable[[np.random.Generator], PairSet]:
+                           per_positive: int = 3, scope: str = "reference",
+                           ) -> Callable[[np.random.Generator], PairSet]:
     """The `fixed` pairs plus, each epoch, the `per_positive` narrated negatives the model scores highest.
 
     Candidates are the last frames of other demonstrations within `scope` (see `narrated_negative_pairs`)
