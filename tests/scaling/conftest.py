@@ -3,11 +3,24 @@
 from __future__ import annotations
 
 import json
+import logging
 import socket
+from pathlib import Path
 
 import pytest
+from scaling_helpers import SMALL
 
 BUCKET = "narrated-test"
+
+
+@pytest.fixture(scope="session")
+def local_reference(tmp_path_factory) -> Path:
+    """A 2-video dataset (seeds 0, 1; `SMALL`) made by the local executor with one worker."""
+    from narrated.demos.generate import Config, generate_dataset
+
+    out = tmp_path_factory.mktemp("local")
+    generate_dataset(Config(out=str(out), videos=2, seed=0, **SMALL), progress=False)
+    return out
 
 
 def free_port() -> int:
@@ -36,6 +49,7 @@ def s3_server(tmp_path_factory):
                         "AWS_DEFAULT_REGION": "us-east-1"}.items():
         mp.setenv(name, value)
     mp.delenv("AWS_PROFILE", raising=False)
+    logging.getLogger("werkzeug").setLevel(logging.WARNING)  # no line per request in the test log
     port = free_port()
     server = server_module.ThreadedMotoServer(ip_address="127.0.0.1", port=port, verbose=False)
     server.start()

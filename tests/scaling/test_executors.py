@@ -5,31 +5,13 @@ from __future__ import annotations
 import json
 import threading
 import time
-from pathlib import Path
 
 import pytest
+from scaling_helpers import SMALL, dataset_files
 
 from narrated.demos.generate import Config, generate_dataset, video_id
 from narrated.errors import ConfigError
 from narrated.executors import LocalExecutor, RayExecutor, Resources, make_executor
-
-SMALL = {"min_demos": 2, "max_demos": 2, "image_size": 48}
-
-
-def dataset_files(root: Path) -> dict[str, bytes]:
-    """Every file of a dataset by relative path; meta/info.json without the run's own --out."""
-    files = {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
-    info = json.loads(files.pop("meta/info.json"))
-    info["config"].pop("out")
-    files["meta/info.json"] = json.dumps(info, sort_keys=True).encode()
-    return files
-
-
-@pytest.fixture(scope="module")
-def local_reference(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("local")
-    generate_dataset(Config(out=str(out), videos=2, seed=0, **SMALL), progress=False)
-    return out
 
 
 def test_executors_return_every_item_once(local_ray):
@@ -94,3 +76,13 @@ def test_killed_ray_worker_is_retried_and_each_video_lands_once(local_ray, local
         assert (out / rel).read_bytes() == (local_reference / rel).read_bytes()
     assert generate_dataset(Config(out=str(out), videos=3, seed=0, executor="ray", workers=2, **SMALL),
                             progress=False)["skipped"] == 3
+
+
+def test_benchmark_rewards_runs_one_unit_per_seed_in_seed_order(monkeypatch, tmp_path):
+    from narrated.reward import benchmark
+
+    monkeypatch.setattr(benchmark, "run_seed", lambda config, seed: {"seed": seed, "videos": config.videos})
+    config = benchmark.Config(out=tmp_path / "r", cache=tmp_path / "c", seeds=3, videos=2)
+    assert benchmark.run_seeds(config) == [{"seed": s, "videos": 2} for s in range(3)]
+    with pytest.raises(ConfigError, match="--executor 'slurm' is not one of"):
+        benchmark.Config(executor="slurm")

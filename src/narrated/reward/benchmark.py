@@ -50,6 +50,13 @@ class Config:
     """Also draw the retrieval, attention and score-over-time figures (seed 0)."""
     progress: bool = True
     """Show progress bars."""
+    workers: int = 1
+    """Seeds run at once (processes, or Ray tasks in flight); 1 runs them here, one after another."""
+    executor: str = "local"
+    """Where the seeds run: "local" (processes) or "ray" (one Ray task per seed; --out and --cache must then
+    be on storage every node sees, e.g. a shared file system)."""
+    ray_address: str | None = None
+    """With --executor ray: "auto", "ray://host:10001", or None for a local Ray."""
 
     def __post_init__(self) -> None:
         validate_on_init(self)
@@ -57,6 +64,9 @@ class Config:
     def validate(self) -> None:
         """Raise `narrated.errors.ConfigError` for a setting out of range or inconsistent with another."""
         check_fields(self)
+        from narrated.executors import check_executor
+
+        check_executor(self.executor, self.ray_address)
 
 
 def cached_examples(path: Path, build):
@@ -127,6 +137,22 @@ def run_seed(config: Config, seed: int) -> dict:
     return results
 
 
+def _seed_job(job: tuple[Config, int]) -> dict:
+    return run_seed(*job)
+
+
+def run_seeds(config: Config) -> list[dict]:
+    """`run_seed` for seeds 0 .. --seeds - 1 through the --executor, one unit per seed; results in seed order."""
+    from narrated.executors import Resources, make_executor
+
+    jobs = [(config, seed) for seed in range(config.seeds)]
+    results: dict[int, dict] = {}
+    with make_executor(config.executor, config.workers, config.ray_address) as executor:
+        for index, result in executor.map(_seed_job, jobs, Resources(cpus=1)):
+            results[index] = result
+    return [results[index] for index in range(len(jobs))]
+
+
 def bias_sweep(config: Config) -> list[dict]:
     """Pretrained accuracy (seen benchmark) at each bias strength; one row per (strength, seed)."""
     from narrated.reward.detector import RewardDetector
@@ -172,7 +198,7 @@ def run(config: Config) -> None:
 
     began = time.perf_counter()
     Path(config.out).mkdir(parents=True, exist_ok=True)
-    per_seed = [run_seed(config, seed) for seed in range(config.seeds)]
+    per_seed = run_seeds(config)
     sweep = bias_sweep(config) if config.sweep else []
     rows = summarise(per_seed)
     if config.figures:
