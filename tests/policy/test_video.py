@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import stat
+
 import imageio.v2 as imageio
 import numpy as np
 import pytest
 
 from narrated.goals import RELATIONS
-from narrated.policy import video
 from narrated.policy.envs.place import DROP_EVENT_STEPS, EPISODE_STEPS, TEST_SEED_START, PlaceObjectEnv
 from narrated.policy.video import (
     BAND,
@@ -149,9 +150,7 @@ def test_video_decodes_with_every_frame_and_no_temporary_left(rollout, tmp_path)
     assert decoded[0].shape == expected[0].shape
     assert np.abs(decoded[-1].astype(int) - expected[-1]).mean() < 8  # lossy, but the same picture
     assert [p.name for p in (tmp_path / "out").iterdir()] == ["rollout.mp4"]
-    plain = tmp_path / "out" / "plain.txt"
-    plain.write_text("x")
-    assert path.stat().st_mode == plain.stat().st_mode  # the umask's mode, not a private temporary's 0600
+    assert stat.S_IMODE(path.stat().st_mode) == 0o644  # readable by all, not a private temporary's 0600
 
 
 def test_write_video_pads_odd_sizes_and_cleans_up_on_failure(tmp_path, monkeypatch):
@@ -162,16 +161,13 @@ def test_write_video_pads_odd_sizes_and_cleans_up_on_failure(tmp_path, monkeypat
     mixed = [np.zeros((32, 48, 3), dtype=np.uint8), np.zeros((64, 96, 3), dtype=np.uint8)]
     with pytest.raises(ValueError, match="one size"):
         write_video(mixed, tmp_path / "mixed.mp4")
-    calls, pad = [], video._even
+    from narrated.demos import format as demo_format
 
-    def fail_on_the_third(frame):
-        calls.append(frame)
-        if len(calls) == 3:
-            raise OSError("disk full")
-        return pad(frame)
+    def bad_encode(*args, **kwargs):  # the encoded file decodes to the wrong frame count
+        raise demo_format.VideoError("the encoded video has 3 frames, not 4")
 
-    monkeypatch.setattr(video, "_even", fail_on_the_third)  # a failure while ffmpeg is writing
-    with pytest.raises(OSError, match="disk full"):
+    monkeypatch.setattr(demo_format, "verify_video", bad_encode)
+    with pytest.raises(demo_format.VideoError):
         write_video(odd, tmp_path / "failed.mp4")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["odd.mp4"]
     with pytest.raises(ValueError, match=".mp4"):

@@ -32,8 +32,6 @@ up (so forward and backward moves show) and leaving on average at least 3/4 of t
 from __future__ import annotations
 
 import functools
-import os
-import uuid
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -273,11 +271,13 @@ def annotate(rollout: Rollout, detector=None, fps: int = FPS) -> list[np.ndarray
 
 
 def write_video(frames: list[np.ndarray], path: str | Path, fps: int = FPS) -> Path:
-    """Write uint8 RGB frames as an H.264 mp4 (yuv420p) at `path`, atomically (a temporary file, then rename).
+    """Write uint8 RGB frames as an H.264 mp4 (yuv420p) at `path`, atomically; returns the path.
 
-    Frames of odd width or height are padded by one edge pixel (H.264 in yuv420p needs even sizes).
+    The project's video writer (`narrated.demos.format.write_video`: a temporary file beside `path`,
+    decoded and counted before it is renamed). Frames of odd width or height are padded by one edge
+    pixel (H.264 in yuv420p needs even sizes).
     """
-    import imageio.v2 as imageio
+    from narrated.demos.format import write_video as encode
 
     if not frames:
         raise ValueError("no frames to write")
@@ -287,21 +287,7 @@ def write_video(frames: list[np.ndarray], path: str | Path, fps: int = FPS) -> P
     path = Path(path)
     if path.suffix.lower() != ".mp4":
         raise ValueError(f"the video path must end in .mp4, got {str(path)!r}")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    # beside the target (same file system, so the rename is atomic); made by ffmpeg, so with the umask's mode
-    temporary = str(path.parent / f".{path.stem}.{uuid.uuid4().hex[:12]}.tmp.mp4")
-    try:
-        writer = imageio.get_writer(temporary, format="FFMPEG", fps=fps, codec="libx264", pixelformat="yuv420p",
-                                    macro_block_size=1)
-        try:
-            for frame in frames:
-                writer.append_data(_even(frame))
-        finally:
-            writer.close()  # also after an error: an unclosed writer's ffmpeg would write the file later
-        os.replace(temporary, path)
-    finally:
-        if os.path.exists(temporary):
-            os.remove(temporary)
+    encode(path, [_even(np.asarray(frame, dtype=np.uint8)) for frame in frames], fps)
     return path
 
 
