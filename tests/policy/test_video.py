@@ -21,6 +21,7 @@ from narrated.policy.video import (
     Rollout,
     annotate,
     compose,
+    outcome_line,
     record_rollout,
     save_rollout_video,
     view_extent,
@@ -132,6 +133,19 @@ def test_annotate_holds_the_start_and_the_outcome(rollout):
     assert all(np.array_equal(f, outcome) for f in frames[-hold_end:])
     assert not np.array_equal(outcome[-BAND:], frames[-hold_end - 1][-BAND:])  # the outcome line replaces the move
     assert not np.array_equal(annotate(rollout, detector=False)[-1][-BAND:], outcome[-BAND:])
+
+
+def test_long_text_is_shrunk_then_shortened():
+    from PIL import Image, ImageDraw
+
+    from narrated.policy.video import _fit
+
+    draw = ImageDraw.Draw(Image.new("RGB", (SIZE[0], BAND)))
+    long = outcome_line(False, "unavailable (no reward detector checkpoint in checkpoints/reward; train one)")
+    font, text = _fit(draw, long, SIZE[0] - 16)
+    assert text.endswith("…") and draw.textlength(text, font=font) <= SIZE[0] - 16
+    assert _fit(draw, "ok", SIZE[0] - 16) == (_fit(draw, "ok", SIZE[0] - 16)[0], "ok")
+    assert outcome_line(True) == "success" and "not reached" in outcome_line(True, False)
 
 
 def test_annotate_refuses_a_rollout_without_frames():
