@@ -230,3 +230,73 @@ def test_later_negative_frames_stay_in_the_first_half():
     later = later_negative_frames(seg, 4)
     assert len(later) == 4 and min(later) >= 13 and max(later) < 25
     assert later_negative_frames(seg, 0) == ()
+
+
+def _row_demos(relations, pairs):
+    """Demonstrations of one last frame each; row i's subject box starts at x = 10 i (readable from features)."""
+    from narrated.reward.pairs import DemonstrationExamples
+
+    count = len(relations)
+    boxes = np.array([[10 * i + 1, 10, 10 * i + 5, 20] for i in range(count)], dtype=np.float32)
+    rows = BoxExamples([f"the duck is {r} the box" for r in relations], boxes,
+                       np.full((count, 4), [60, 60, 90, 90], np.float32), (128, 128), list(relations),
+                       np.ones(count, np.float32), pairs=list(pairs))
+    empty = rows.subset(np.zeros(count, dtype=bool))
+    return DemonstrationExamples(rows, empty, np.arange(count), np.zeros(0, dtype=np.int64), count, {})
+
+
+def _row_of(features: np.ndarray) -> np.ndarray:
+    return np.rint((features[:, 0] + 1) / 2 * 128 - 1).astype(int) // 10
+
+
+def test_mined_negatives_are_the_highest_scored_excluded_frames_of_the_same_kind_of_reference():
+    from narrated.reward.model import ModelConfig, RelationModule
+    from narrated.reward.pairs import EXCLUSIVE, PairSet, mined_negative_sampler
+    from narrated.reward.vocab import Vocabulary
+
+    relations = ["in", "behind", "left of", "behind", "on", "behind"]
+    pairs = ["red duck/blue box", "red ball/green box", "cube/yellow box", "duck/bowl", "mug/yellow box", "lego/box"]
+    demos = _row_demos(relations, pairs)
+    vocab = Vocabulary.build(demos.positives.sentences)
+    torch.manual_seed(0)
+    model = RelationModule(ModelConfig(len(vocab), relative=True)).eval()
+    empty = PairSet([], np.zeros(0, dtype=np.int64), np.zeros((0, 14), np.float32), np.zeros((0, 14), np.float32))
+    mined = mined_negative_sampler(demos, True, model, vocab, empty, per_positive=2)(np.random.default_rng(0))
+    found = sorted(zip(_row_of(mined.positive).tolist(), _row_of(mined.negative).tolist(), strict=True))
+    for source, negative in found:
+        assert relations[negative] in EXCLUSIVE[relations[source]]
+        kind = pairs[negative].split("/")[1].split()[-1]
+        assert kind == pairs[source].split("/")[1].split()[-1]  # a box for a box, never the bowl
+    # "in" (row 0) has three candidates of kind "box" (rows 1, 2, 5: behind, left of, behind; row 4 is
+    # "on", also excluded) -- the two it scores highest are kept
+    candidates = [1, 2, 4, 5]
+    from narrated.reward.train import example_features
+
+    features = torch.from_numpy(example_features(demos.positives, True))
+    ids, lengths = vocab.encode([demos.positives.sentences[0]])
+    with torch.no_grad():
+        relation, _ = model.encode(torch.from_numpy(ids), torch.from_numpy(lengths))
+        scores = model.score_embedded(relation[0], features[candidates, :7], features[candidates, 7:]).numpy()
+    best = sorted(np.array(candidates)[np.argsort(-scores)[:2]].tolist())
+    assert sorted(n for s, n in found if s == 0) == best
+    assert all(n != 3 for _, n in found)
+
+
+def test_shifted_sampler_moves_both_boxes_together():
+    from narrated.reward.model import relative_features
+    from narrated.reward.pairs import PairSet, fixed_sampler, shifted_sampler
+    from narrated.reward.train import example_features
+
+    demos = _row_demos(["in", "behind", "left of"], ["a/box", "b/box", "c/box"])
+    features = example_features(demos.positives, True)
+    pairs = PairSet(["s"], np.zeros(3, dtype=np.int64), features, features[::-1].copy())
+    moved = shifted_sampler(fixed_sampler(pairs), max_shift=0.2, max_zoom=0.0)(np.random.default_rng(0))
+    assert not np.allclose(moved.positive, pairs.positive)
+    before = relative_features(torch.from_numpy(pairs.positive[:, :7]), torch.from_numpy(pairs.positive[:, 7:]))
+    after = relative_features(torch.from_numpy(moved.positive[:, :7]), torch.from_numpy(moved.positive[:, 7:]))
+    torch.testing.assert_close(before, after, atol=1e-5, rtol=1e-5)  # a shift changes no relation's evidence
+    np.testing.assert_allclose(moved.positive[:, 4:7], pairs.positive[:, 4:7])  # area, width, height kept
+    zoomed = shifted_sampler(fixed_sampler(pairs), max_shift=0.0, max_zoom=0.2)(np.random.default_rng(0))
+    ratio = zoomed.positive[:, 5] / pairs.positive[:, 5]
+    np.testing.assert_allclose(zoomed.positive[:, 12] / pairs.positive[:, 12], ratio, rtol=1e-5)  # same zoom
+    assert shifted_sampler(fixed_sampler(pairs), 0.0, 0.0)(np.random.default_rng(0)) is pairs

@@ -57,9 +57,9 @@ class Config:
     """Also this many from demonstrations of any pair whose narrated relation excludes this one
     (``scope="any"``)."""
     mined_negatives: int = 3
-    """Also, each epoch, this many negatives per last frame mined from the same reference object's
-    demonstrations whose narrated relation excludes this one: those the current model scores highest
-    (`narrated.reward.pairs.mined_negative_sampler`)."""
+    """Also, each epoch, this many negatives per last frame mined from the demonstrations with the same
+    kind of reference (any subject) whose narrated relation excludes this one: those the current model
+    scores highest (`narrated.reward.pairs.mined_negative_sampler`; hard negatives only); 0: off."""
     shift: float = 0.1
     """Each epoch, move every configuration's boxes together by up to this fraction of the image in x
     and y, and zoom them by up to as much (`narrated.reward.pairs.shifted_sampler`); 0: off."""
