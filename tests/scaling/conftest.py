@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import json
 import logging
-import socket
 from pathlib import Path
 
 import pytest
-from scaling_helpers import SMALL
+from scaling_helpers import SMALL, free_port
 
 BUCKET = "narrated-test"
 
@@ -21,13 +20,6 @@ def local_reference(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("local")
     generate_dataset(Config(out=str(out), videos=2, seed=0, **SMALL), progress=False)
     return out
-
-
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that nothing listens on now."""
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
 
 
 @pytest.fixture(scope="session")
