@@ -8,9 +8,10 @@ as "tenderine", "lego" as "leg". Three steps, each measured in ``benchmarks/asr_
    hot words made of the object names (the scene's, given with ``--objects``, else the catalogue's) and
    the relation phrases.
 2. **Correct the recognised text against the lexicon** (`correct_text`): a relation word followed by
-   "on" where only "of" makes a relation phrase ("left on the mug" -> "left of the mug", "in back on"
-   -> "in back of"), and words that are not English words of the narration lexicon but are close in
-   spelling to an object name (``difflib``; "tenderine" -> "tangerine").
+   "on" or "and" where only "of" makes a relation phrase ("left on the mug" -> "left of the mug",
+   "in back on" -> "in back of", "left and the" -> "left of the"), and words that are not English words
+   of the narration lexicon but are close in spelling to an object name (``difflib``; "tenderine" ->
+   "tangerine").
 3. **Drop uncertain goals** (`judge`): an utterance is kept only if it parses, both its phrases name a
    known object, and the recogniser's word probabilities in it are not too low; the others are
    dropped (their frames are not trained on) and counted.
@@ -34,7 +35,7 @@ DEFAULT_MIN_PROBABILITY = 0.1
 #: How close (difflib ratio) an unknown word must be to an object name to be replaced by it.
 SPELLING_CUTOFF = 0.75
 
-_SIDE_ON = re.compile(r"\b(left|right|back|front|rear|side|inside)\s+on\s+(?=(the|a|an|this|that|my|your)\b)",
+_SIDE_ON = re.compile(r"\b(left|right|back|front|rear|side|inside)\s+(on|and)\s+(?=(the|a|an|this|that|my|your)\b)",
                       re.IGNORECASE)
 #: "alright on the box" / "all right on the box": tiny.en's hearing of "right of the box".
 _ALRIGHT_ON = re.compile(r"\b(?:all right|alright)\s+on\s+(?=(the|a|an|this|that|my|your)\b)", re.IGNORECASE)
@@ -108,7 +109,7 @@ def correct_text(text: str, objects: Sequence[str] | None = None) -> tuple[str, 
     corrections: list[str] = []
 
     def of(match: re.Match) -> str:
-        corrections.append(f"{match.group(1)} on -> {match.group(1)} of")
+        corrections.append(f"{match.group(1)} {match.group(2)} -> {match.group(1)} of")
         return f"{match.group(1)} of "
 
     def alright(match: re.Match) -> str:

@@ -67,8 +67,8 @@ class Config:
     overwrite: bool = False
     """Replace --out if it already holds files."""
     objects: tuple[str, ...] = ()
-    """With --asr: the scene's objects ("red mug" "blue bowl"): the recogniser is primed with them and a goal
-    must name them (default: the catalogue's names)."""
+    """With --asr: the scene's objects ("red mug" "blue bowl"): the recogniser's prompt names them and a goal
+    must name them (default: any catalogue name, and no names in the prompt)."""
     asr_goals: bool = True
     """With --asr: repair the recognised text against the lexicon and drop utterances whose goal is uncertain
     (unparseable, naming no known object, or heard with low probability); they are counted, not trained on."""
@@ -229,7 +229,7 @@ def narration_cues(config: Config, video: Path, info: VideoInfo, dropped: list |
         if not info.has_audio:
             raise ASRError(f"{video}: has no audio track to recognise; pass --transcript FILE instead of --asr")
         prompt = config.asr_prompt
-        if config.asr_goals:
+        if config.asr_goals and config.objects:  # a long list (the whole catalogue) derails tiny.en's timing
             from narrated.demos.asr_goals import object_names
 
             prompt = f"{prompt} Objects: {', '.join(object_names(config.objects))}.".strip()
