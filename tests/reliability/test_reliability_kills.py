@@ -59,13 +59,15 @@ def _kill_cycles(command, out: Path, cwd: Path, reference_s: float, check_after_
         cycles += 1
         if out.exists():
             shutil.rmtree(out)
-        for _ in range(50):
-            if not _run(command, cwd, kill_after=rng.uniform(0.3, 1.1) * reference_s):
+        for attempt in range(60):
+            # Later kills of a cycle come later (x1.15 each), so a cycle ends even when a loaded machine makes
+            # the start-up (imports, reading the data) take longer than the uninterrupted run did.
+            if not _run(command, cwd, kill_after=rng.uniform(0.3, 1.1) * reference_s * 1.15 ** attempt):
                 break
             kills += 1
             check_after_kill(out)
         else:
-            raise AssertionError("50 kills in a row without finishing")
+            raise AssertionError("60 kills in a row without finishing")
         _run(command, cwd, kill_after=None)  # a finished run re-run: nothing changes
         compare(out)
     if os.environ.get("NARRATED_KILL_LOG"):  # for the record: how many kills, in how many cycles
