@@ -119,7 +119,7 @@ class RayExecutor:
             if self.address is None:
                 kwargs.update(num_cpus=self.workers, include_dashboard=False, _node_ip_address="127.0.0.1")
             try:
-                ray.init(address=self.address, **kwargs)
+                ray.init(address=self.address or "local", **kwargs)  # "local": never join a stray cluster
             except ConnectionError as error:
                 raise ConfigError(f"--ray-address {self.address}: no Ray cluster answered ({error}); start one "
                                   "with `ray start --head`, or leave --ray-address out for a local Ray") from None

@@ -26,7 +26,7 @@ def local_reference(tmp_path_factory) -> Path:
 def local_ray():
     """A local Ray with 2 CPUs for the tests of this folder, shut down after them."""
     ray = pytest.importorskip("ray", reason="Ray is not installed (pip install -e '.[ray]')")
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, _node_ip_address="127.0.0.1")
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False, _node_ip_address="127.0.0.1")
     yield ray
     ray.shutdown()
 
