@@ -81,6 +81,9 @@ class Store:
             found = self.fs.find(self.root)
         except FileNotFoundError:
             return set()
+        except Exception as error:  # noqa: BLE001  (the first contact: credentials, endpoint, bucket)
+            raise PathError(f"{self.url}: cannot list the store ({type(error).__name__}: {error}); check the URL, "
+                            "the credentials and --storage-options (e.g. the endpoint_url)") from None
         prefix = self.root + "/"
         return {p[len(prefix):] for p in found if p.startswith(prefix)}
 
