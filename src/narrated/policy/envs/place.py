@@ -1,58 +1,24 @@
 """``narrated/PlaceObject-v0`` and ``narrated/PlaceRelation-v0``: place the held subject with four discrete moves.
 
-``PlaceObject-v0`` is the paper's task, "in" only, described below; ``PlaceRelation-v0`` (the same
-class with ``relations=`` set) asks for any of the six relations, the relation told to the policy in the
-observation (`narrated.policy.observations`), with the layouts of `narrated.policy.envs.tasks`; its
-success is the ground-truth rule of the episode's relation.
+The task of the paper's section 4.2. A Kuka IIWA holds the subject with its centre `HOLD_HEIGHT` = 20 cm
+above the table, over the middle of the 15 x 40 cm region; the reference (for ``PlaceObject-v0`` a
+container) stands in the region with a random yaw. Four actions move the gripper: 0 forward (+x, away
+from the robot), 1 backward, 2 left (+y), 3 right (-y), each step t by its own distance of the
+coarse-to-fine `STEP_SCHEDULE` (6.3 ... 0.6 cm forward/back, 14.5 ... 1.9 cm left/right: every region
+point within 0.94 cm of one of the 1024 release points). After `EPISODE_STEPS` = 5 moves the gripper
+opens, the subject falls and settles, and the episode terminates; success is the ground-truth rule
+(``in`` for ``PlaceObject-v0``; the episode's relation for ``PlaceRelation-v0``, this class with
+``relations=`` set). Tasks and layouts: `narrated.policy.envs.tasks`; each episode is a function of its
+seed, training seeds below `TEST_SEED_START`, test seeds from it upward.
 
-The task of the paper's section 4.2. A Kuka IIWA holds the subject with its centre
-`HOLD_HEIGHT` = 20 cm above the table, starting over the middle of the workspace region; a container
-is placed uniformly in the `REGION_SIZE` = 15 x 40 cm region (x: forward/backward, y: left/right) with
-a uniformly random yaw, facing up. Four actions move the gripper: 0 forward (+x, away from the robot),
-1 backward (-x), 2 left (+y), 3 right (-y). After `EPISODE_STEPS` = 5 moves the gripper opens, the
-subject falls, physics settles, and the episode terminates; success is the ground-truth ``in`` rule.
-
-Step schedule (coarse to fine). With one fixed step size the 4^5 sequences cannot both span +-20 cm
-and land within a centimetre of an arbitrary container centre, so step t moves by its own distance,
-different along x and y (`STEP_SCHEDULE`, in metres)::
-
-    step            1      2      3      4      5
-    forward/back  6.3    4.6    3.1    1.1    0.6   cm
-    left/right   14.5    9.9    5.5    3.3    1.9   cm
-
-The schedule was found by minimising the largest distance from any point of the region to the nearest
-of the 1024 release points (0.94 cm; 99th percentile 0.79 cm); the step index is part of every
-observation, so the policy knows which step size its next move has. ``benchmarks/policy_oracle.py``
-measures the resulting ceiling.
-
-Objects: the subjects that fit the ~5 cm containers (`SUBJECTS`), and only the ~5 x 5 cm containers
-(`CONTAINERS`: box and bowl seen, basket unseen; the 11 x 8 cm tray is left out). Each episode is a
-function of its episode seed (`sample_episode`); training draws episode seeds below
-`TEST_SEED_START`, evaluation uses seeds from it upward, so train and test episodes never coincide.
-
-Observations (``obs_mode``):
-
-* ``"object"``: the ordered object-factorized state, float32 (20,): the subject's then the container's
-  box in the workspace camera's 128 x 128 image (centre x, centre y, width, height, all / image size,
-  and a visible flag), the container-minus-subject offset on the table read from the two boxes and the
-  camera calibration (`offset_features`: coarse x, y and fine x, y), then a one-hot
-  of the step index (T + 1 entries). The boxes come from a perfect detector: by default
-  (``box_source="projected"``) the projection of each object's 3D bounding box (oriented with the
-  body), computed without rendering -- amodal, sub-pixel, ~8x cheaper than an episode's renders;
-  ``box_source="render"`` takes the tight boxes of the segmentation mask of a 128 x 128 render.
-* ``"rgb"``: a dict with ``"rgb"``, the 72 x 72 x 3 uint8 image, and ``"step"``, the same one-hot.
-  The image is the `observation_camera`'s view, rendered at `RGB_SUPERSAMPLE` times the size and
-  area-averaged (as a camera's pixels integrate light), so an edge between pixels shows as a blended
-  colour instead of jumping a whole pixel.
-
-The boxes use the `workspace_camera`, which sees the held subject anywhere it can go (the scene's
-default camera, which the reward detector is trained on, cuts it off at 20 cm height). The RGB
-observation's camera is higher and narrower: ~1.2 px per cm on the table across and in depth, where the
-workspace camera's 72 x 72 view gives 0.94 across and 0.62 in depth, while the task needs releases
-within ~2.5 cm. The learned reward scores the final render of the default camera.
-
-Rewards come from a `narrated.policy.rewards.RewardProvider` (oracle R_gt or learned R_d), shaped by the
-distance to its goal position unless ``shaped=False``.
+Observations (`narrated.policy.observations`): ``"object"``, the ordered object-factorized state
+(subject and reference boxes in the `workspace_camera`'s 128 x 128 image, projected from their 3D
+bounding boxes by default or, with ``box_source="render"``, from a segmentation render; their offset on
+the table; the step one-hot; for ``PlaceRelation-v0`` the goal features); ``"rgb"``, the
+`observation_camera`'s 72 x 72 image (rendered twice as large and area-averaged), the step one-hot and
+the goal. Rewards come from a `narrated.policy.rewards.RewardProvider` (R_gt or R_d), shaped by the
+distance to its goal position unless ``shaped=False``. docs/policy.md has the measurements behind each
+choice.
 """
 
 from __future__ import annotations
@@ -206,11 +172,6 @@ class PlaceObjectEnv(gym.Env):
     def container(self) -> int | None:
         """The reference body (the "in" task's container)."""
         return self.reference
-
-    @property
-    def step_index(self) -> int:
-        """Moves made so far in this episode (0 ... `EPISODE_STEPS`)."""
-        return self._t
 
     # --------------------------------------------------------------------------------------- gym API
 
