@@ -4,7 +4,7 @@ Every command that fans out (`narrated generate`: one video per unit; `narrated 
 seed; `narrated benchmark policies`: one policy run) hands its units to an `Executor`:
 
 - `LocalExecutor` is the process pool the commands always used (spawned processes, one physics client
-  each); with one worker it runs the units in this process.
+  each); with one worker (and no `maxtasksperchild`) it runs the units in this process.
 - `RayExecutor` makes each unit one Ray task with its resources declared (`Resources`: CPUs, GPUs) and
   Ray's task retries, so a worker killed mid-unit is run again. ``address=None`` starts a local Ray on
   demand (``workers`` CPUs, no dashboard) and shuts it down afterwards; ``"auto"`` joins the cluster
@@ -55,9 +55,9 @@ class LocalExecutor:
     """Today's process pool: `workers` spawned processes (or this process, for one worker).
 
     Args:
-        workers: processes; 1 runs the units here, one after another.
+        workers: processes; 1 runs the units here, one after another (unless `maxtasksperchild` is set).
         maxtasksperchild: units a process runs before it is replaced (None: no limit); 1 gives every
-            unit a fresh interpreter, as the policy benchmarks need.
+            unit a fresh interpreter (its own peak RSS), as the policy benchmarks need, even with one worker.
     """
 
     def __init__(self, workers: int = 1, maxtasksperchild: int | None = None) -> None:
@@ -74,7 +74,7 @@ class LocalExecutor:
             resources: Resources | None = None) -> Iterator[tuple[int, Any]]:
         """See `Executor.map`; `resources` is not needed here (the pool size is the limit)."""
         items = list(items)
-        if self.workers == 1 or len(items) <= 1 and self.maxtasksperchild is None:
+        if self.maxtasksperchild is None and (self.workers == 1 or len(items) <= 1):
             for index, item in enumerate(items):
                 yield index, fn(item)
             return
