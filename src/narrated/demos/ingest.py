@@ -235,7 +235,8 @@ def narration_cues(config: Config, video: Path, info: VideoInfo, dropped: list |
             prompt = f"{prompt} Objects: {', '.join(object_names(config.objects))}.".strip()
         scored = transcribe_scored(video, model=config.model, pause=config.pause, initial_prompt=prompt)
         # The audio track may run a little past the last frame; speech there narrates nothing visible.
-        scored = [(Cue(c.start, min(c.end, info.duration), c.text), p) for c, p in scored
+        # A one-word utterance may come back with its end stamped before its start: give it 50 ms.
+        scored = [(Cue(c.start, min(max(c.end, c.start + 0.05), info.duration), c.text), p) for c, p in scored
                   if c.start < info.duration - 1e-3]
         if not scored:
             raise ASRError(f"{video}: no speech was recognised; check the audio track, or pass --transcript FILE")
