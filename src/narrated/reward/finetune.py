@@ -50,9 +50,10 @@ class Config:
     relation excludes this one (`narrated.reward.pairs.narrated_negative_pairs`; 0: only the first frames,
     as in the paper)."""
     reference_negatives: int = 0
-    """Also this many negatives per last frame from demonstrations of the same *reference* object with
-    any subject whose narrated relation excludes this one (`narrated_negative_pairs` with
-    ``scope="reference"``): "the lego is behind the bowl" is not "in the bowl", whoever stands there."""
+    """Also this many negatives per last frame, drawn at random from demonstrations with the same kind
+    of reference (the label's noun) and any subject whose narrated relation excludes this one
+    (`narrated_negative_pairs` with ``scope="reference"``): "the lego is behind the bowl" is not "in the
+    bowl", whoever stands there."""
     any_negatives: int = 0
     """Also this many from demonstrations of any pair whose narrated relation excludes this one
     (``scope="any"``)."""
