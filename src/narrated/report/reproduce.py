@@ -30,6 +30,8 @@ STAGES = ("data", "rewards", "figures", "policies", "relations", "report")
 RELATION_INSTRUCTIONS = ("put the duck inside the red box", "set the cube down on top of the book",
                          "place the lego behind the blue bowl", "put the mug in front of the green box",
                          "put the ball to the left of the tray", "move the orange to the right of the book")
+#: Relation sampling weights of the six-relation runs (in, on, then the directional ones), as Table 2b's.
+RELATION_WEIGHTS = [2.0, 2.0, 1.0, 1.0, 1.0, 1.0]
 #: Instructions the trained policy is shown carrying out in the report (the last two name unseen objects).
 INSTRUCTIONS = ("put the duck inside the red box", "place the lego in the blue bowl",
                 "put the teddy bear into the purple basket", "drop the can inside the box")
@@ -74,7 +76,8 @@ def budgets(full: bool) -> dict[str, dict[str, Any]]:
                          "test_episodes": 200,
                          "workers": 2, "curve_every": 1000,
                          "curve_episodes": 50, "ablation": True, "instructions": INSTRUCTIONS},
-            "relations": {"rewards": ["oracle", "learned"], "seeds": [0, 1, 2], "timesteps": 40000,
+            "relations": {"rewards": ["oracle", "learned"], "seeds": [0, 1, 2], "timesteps": 30000,
+                          "relation_weights": RELATION_WEIGHTS,
                           "specialist_timesteps": 8000, "specialist": True, "test_episodes": 200, "workers": 2,
                           "curve_every": 8000, "curve_episodes": 30, "instructions": RELATION_INSTRUCTIONS},
             "report": {},
@@ -89,7 +92,8 @@ def budgets(full: bool) -> dict[str, dict[str, Any]]:
                      "test_episodes": 100,
                      "workers": 2, "curve_every": 1000,
                      "curve_episodes": 30, "ablation": True, "instructions": INSTRUCTIONS},
-        "relations": {"rewards": ["learned"], "seeds": [0], "timesteps": 8000, "specialist_timesteps": 3000,
+        "relations": {"rewards": ["learned"], "seeds": [0], "timesteps": 8000, "relation_weights": RELATION_WEIGHTS,
+                      "specialist_timesteps": 3000,
                       "specialist": False, "test_episodes": 50, "workers": 1, "curve_every": 4000,
                       "curve_episodes": 10, "instructions": RELATION_INSTRUCTIONS},
         "report": {},
@@ -340,7 +344,8 @@ def _relations(ctx) -> dict[str, Any]:
     runs = run_table(params["rewards"], [params["seed"] + s for s in params["seeds"]], params["timesteps"],
                      params["specialist_timesteps"], ctx.folder, params["test_episodes"], params["curve_every"],
                      params["curve_episodes"], params["workers"], specialist=params["specialist"],
-                     on_run=lambda fraction: ctx.advance(0.9 * fraction), detector=detector_path)
+                     on_run=lambda fraction: ctx.advance(0.9 * fraction), detector=detector_path,
+                     relation_weights=tuple(params["relation_weights"]))
     images = []
     if params["curve_every"]:
         plot_curves(runs, ctx.folder / "learning_curves_relations.png")
@@ -358,7 +363,7 @@ def _relations(ctx) -> dict[str, Any]:
     notes = [f"{params['timesteps']} action selections per six-relation run, {len(params['seeds'])} seed(s), "
              f"{params['test_episodes']} test episodes per relation and split; R_d uses this run's HardNeg detector."]
     if params["mode"] == "quick":
-        notes.append("Quick budget: far below Table 2b's (40000 selections, 3 seeds, 200 episodes, both rewards, the "
+        notes.append("Quick budget: far below Table 2b's (30000 selections, 3 seeds, 200 episodes, both rewards, the "
                      "'in' specialist beside it; see README); a pipeline check, not the measurement.")
     ctx.advance(1.0)
     return {"notes": notes, "images": images, "videos": videos,
