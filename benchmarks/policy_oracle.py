@@ -1,9 +1,11 @@
 """The task's ceiling: the oracle planner (best of all 4^5 sequences by the ground-truth rule) on test seeds.
 
 Also prints the coverage of the step schedule: the largest and 99th-percentile distance from a point
-of the 15 x 40 cm region to the nearest release point.
+of the 15 x 40 cm region to the nearest release point. ``--relations`` measures the six-relation task
+(``PlaceRelation-v0``) per relation instead of the "in" task.
 
     python benchmarks/policy_oracle.py --episodes 200
+    python benchmarks/policy_oracle.py --episodes 200 --relations
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ import time
 
 import numpy as np
 
+from narrated.goals import RELATIONS
 from narrated.policy.envs.place import REGION_SIZE, TEST_SEED_START, release_offsets
 from narrated.policy.oracle import ALL_SEQUENCES, oracle_success_rate
 
@@ -30,13 +33,17 @@ def coverage() -> tuple[float, float]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=200)
+    parser.add_argument("--relations", action="store_true", help="the six-relation task, per relation")
     args = parser.parse_args()
     worst, p99 = coverage()
     print(f"schedule coverage: max {worst:.2f} cm, 99th percentile {p99:.2f} cm to the nearest release point")
-    for split in ("seen", "unseen"):
+    tasks = [(relation,) for relation in RELATIONS] if args.relations else [None]
+    for relations, split in ((r, s) for r in tasks for s in ("seen", "unseen")):
         start = time.time()
-        result = oracle_success_rate(split, range(TEST_SEED_START, TEST_SEED_START + args.episodes))
-        print(f"oracle {split}: success {result['success']:.3f} over {result['episodes']} test episodes, "
+        result = oracle_success_rate(split, range(TEST_SEED_START, TEST_SEED_START + args.episodes),
+                                     relations=relations)
+        name = relations[0] if relations else "in (PlaceObject-v0)"
+        print(f"oracle {name}, {split}: success {result['success']:.3f} over {result['episodes']} test episodes, "
               f"{result['mean_drops']:.2f} drops simulated per episode, {time.time() - start:.0f} s; "
               f"failed seeds {result['failed_seeds']}")
 
