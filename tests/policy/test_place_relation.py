@@ -92,12 +92,20 @@ def test_shaping_pulls_towards_the_goal_for_directional_relations():
 
 
 def test_try_sequence_leaves_the_episode_as_it_was():
-    env = PlaceObjectEnv(relations=RELATIONS)
-    first, _ = env.reset(seed=TEST_SEED_START + 3)
-    env.try_sequence([0, 2, 1, 3, 0])
-    again = env._get_obs()
-    np.testing.assert_array_equal(first, again)
-    env.close()
+    # a what-if rollout changes nothing: the real steps after it end exactly as in an env that never tried
+    tried, fresh = PlaceObjectEnv(relations=RELATIONS), PlaceObjectEnv(relations=RELATIONS)
+    for env in (tried, fresh):
+        env.reset(seed=TEST_SEED_START + 3)
+        env.reset(seed=TEST_SEED_START + 3)  # a second reset: the first episode of a fresh env differs by ~1e-7
+    outcome = tried.try_sequence([0, 2, 1, 3, 0])
+    for action in [0, 2, 1, 3, 0]:
+        a, *_, info_a = tried.step(action)
+        b, *_, info_b = fresh.step(action)
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(tried.scene.centre(tried.subject), fresh.scene.centre(fresh.subject))
+    assert info_a["is_success"] == info_b["is_success"] == outcome
+    tried.close()
+    fresh.close()
 
 
 def test_learned_reward_synthesizes_a_goal_for_every_relation(stand_in_scorer):
@@ -179,5 +187,7 @@ def test_shipped_policy_carries_out_every_relation():
 
     policy = load(None)
     assert policy.task == "relations" and policy.obs_mode == "object"
-    success = evaluate_relations(policy.act, "object", 4)
-    assert sum(success.values()) / len(success) >= 0.8, success
+    success = evaluate_relations(policy.act, "object", 6)
+    assert sum(success.values()) / len(success) >= 0.85, success
+    for relation in RELATIONS:  # and none is left out
+        assert (success[relation, "seen"] + success[relation, "unseen"]) / 2 >= 0.5, (relation, success)

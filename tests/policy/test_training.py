@@ -64,8 +64,11 @@ def test_format_3_object_policies_still_load(trained, tmp_path):
     result, _ = trained
     copy = shutil.copytree(result.policy_dir, tmp_path / "old", ignore=shutil.ignore_patterns("resume"))
     meta = json.loads((copy / "config.json").read_text())
+    for key in ("task", "goal_encoding", "goal_features"):  # format 3 and 4 files have none of these
+        meta.pop(key)
     (copy / "config.json").write_text(json.dumps({**meta, "format_version": 3}))
-    assert load_policy(copy).obs_mode == "object"
+    old = load_policy(copy)
+    assert old.obs_mode == "object" and old.task == "in" and old.env_kwargs() == {}
     (copy / "config.json").write_text(json.dumps({**meta, "format_version": 2}))
     with pytest.raises(ValueError, match="formats 3-"):
         load_policy(copy)
@@ -189,3 +192,21 @@ def test_benchmark_writes_a_row_per_run(tmp_path):
     rows = (tmp_path / "table.csv").read_text().splitlines()
     assert len(rows) == 2 and rows[1].startswith("ObjectPolicyNet,R_gt,True,0,60,")
     assert "ObjectPolicyNet(R_gt)" in (tmp_path / "table.md").read_text()
+
+
+@pytest.mark.parametrize(("overrides", "message"), [
+    ({"task": "relations", "relation_weights": (1.0, 1.0)}, "6 non-negative numbers"),
+    ({"task": "relations", "relation_weights": (0.0,) * 6}, "not all 0"),
+    ({"relation_weights": (1.0,) * 6}, "--task relations only"),
+    ({"goal_encoding": "embedding"}, "--task relations only"),
+])
+def test_relation_options_are_checked_before_training(overrides, message):
+    from narrated.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=message):
+        Config(**overrides)
+
+
+def test_instruct_video_must_be_mp4():
+    with pytest.raises(InstructionError, match="ending in .mp4"):
+        InstructConfig("put the duck inside the red box", video="rollout.avi")

@@ -9,9 +9,12 @@ binary-only vs shaped comparison for ObjectPolicyNet with R_gt.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Literal
+
+from narrated.errors import ConfigError
+from narrated.policy.envs.tasks import RELATION_WEIGHTS
 
 PAPER = {
     ("object", "oracle"): (0.96, 0.78),
@@ -30,12 +33,13 @@ class Config:
     task: Literal["in", "relations"] = "in"
     """"in": the paper's Table 2; "relations": Table 2b, one ObjectPolicyNet for all six relations per seed and
     reward, success per relation, beside the "in" specialist (see `narrated.policy.table2b`)."""
-    relations_timesteps: int = 40_000
+    relations_timesteps: int = 30_000
     """--task relations: action selections per six-relation run (the specialist gets --timesteps)."""
     specialist: bool = True
     """--task relations: also train the "in" specialist (PlaceObject-v0) for the comparison."""
-    relation_weights: tuple[float, ...] | None = None
-    """--task relations: sampling weights of in, on, behind, in front of, left of, right of (None: uniform)."""
+    relation_weights: tuple[float, ...] | None = RELATION_WEIGHTS
+    """--task relations: sampling weights of in, on, behind, in front of, left of, right of (Table 2b's: in and on
+    twice as often; pass 1 1 1 1 1 1 for uniform)."""
     detector: Path | None = None
     """--task relations: the reward detector folder of R_d (None: the one shipped in the package)."""
     obs: tuple[str, ...] = ("object", "rgb")
@@ -70,6 +74,11 @@ class Config:
     """Seeds of the ablation (0: all of `seeds`)."""
     workers: int = 1
     """Runs trained at once, each in its own process (one torch thread each)."""
+    executor: str = "local"
+    """Where the runs train: "local" (a fresh process per run) or "ray" (one Ray task per run, 1 CPU; on a
+    multi-node cluster --output must be on a file system every node sees)."""
+    ray_address: str | None = None
+    """With --executor ray: "auto", "ray://host:10001", or None for a local Ray."""
     shaping_scale: float | None = None
     """Shaping return per metre gained towards the goal; None: the reward provider's (R_gt 20, R_d 5)."""
 
@@ -77,20 +86,30 @@ class Config:
 def run(config: Config) -> None:
     """The `narrated benchmark policies` command."""
     import csv
-    import multiprocessing
     import time
 
+    from narrated.executors import Resources, check_executor, make_executor
+
+    check_executor(config.executor, config.ray_address)
+    if config.executor == "ray":  # the tasks may run in another folder: give them absolute paths
+        config = replace(config, output=Path(config.output).resolve())
     out = Path(config.output)
     out.mkdir(parents=True, exist_ok=True)
     if config.task == "relations":
+        from narrated.policy.envs.tasks import weights_problem
         from narrated.policy.table2b import run_table
 
-        obs = config.obs[0] if len(config.obs) == 1 else "object"
+        problem = weights_problem(config.relation_weights)
+        if problem:
+            raise ConfigError(f"--relation-weights: {problem}")
+        if len(config.obs) != 1:
+            raise ConfigError("--task relations trains one network at a time: pass --obs object or --obs rgb")
+        obs = config.obs[0]
         run_table(config.rewards, config.seeds, config.relations_timesteps, config.timesteps, out,
                   config.test_episodes, config.curve_every, config.curve_episodes, config.workers,
                   specialist=config.specialist, obs=obs, shaping_scale=config.shaping_scale,
                   relation_weights=config.relation_weights, detector=None if config.detector is None
-                  else str(config.detector))
+                  else str(config.detector), executor=config.executor, ray_address=config.ray_address)
         return
     jobs = [(obs, reward, True, seed) for obs in config.obs for reward in config.rewards for seed in config.seeds]
     if config.ablation:
@@ -101,9 +120,9 @@ def run(config: Config) -> None:
     with (out / "table.csv").open("w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(["net", "reward", "shaped", "seed", "timesteps", "seen", "unseen", "train_s", "peak_rss_gb"])
-        context = multiprocessing.get_context("spawn")
-        with context.Pool(config.workers, maxtasksperchild=1) as pool:  # a fresh process per run: its own peak RSS
-            for row, curve in pool.imap_unordered(_run_job, [(config, job) for job in jobs]):
+        # A fresh process per local run (its own peak RSS); one Ray task per run with --executor ray.
+        with make_executor(config.executor, config.workers, config.ray_address, maxtasksperchild=1) as executor:
+            for _, (row, curve) in executor.map(_run_job, [(config, job) for job in jobs], Resources(cpus=1)):
                 if curve is None:  # the run failed; its error is in row
                     print(f"run failed: {row}", flush=True)
                     continue

@@ -19,8 +19,8 @@ from narrated.errors import NarratedError
 #: 3: the container's offset is read from its footprint (`container_footprint_centre`), not a fixed plane.
 #: 4: the RGB observation comes from `observation_camera`, anti-aliased; object observations are unchanged, so
 #: format-3 object policies still load.
-#: 5: ``task`` ("in" or "relations") recorded; a "relations" policy sees the relation one-hot. Format-4 (and
-#: object format-3) policies are "in" policies and still load.
+#: 5: ``task`` ("in" or "relations"), ``goal_encoding`` ("onehot" or "embedding") and ``goal_features`` recorded;
+#: a "relations" policy sees its goal features. Format-4 (and object format-3) policies are "in" policies and load.
 FORMAT_VERSION = 5
 TASKS = ("in", "relations")
 #: The oldest format each observation mode still reads.
@@ -46,6 +46,7 @@ class Policy:
     config: dict
     task: str = "in"
     goal_encoding: str = "onehot"
+    goal_features: int = 0
 
     @property
     def relations(self) -> tuple[str, ...]:
@@ -126,6 +127,9 @@ def load_policy(directory: str | Path) -> Policy:
         raise PolicyCheckpointError(f"{directory} is a policy of an unknown task {task!r} (known: "
                                     f"{', '.join(TASKS)}); retrain with `narrated train-policy`")
     goal_encoding = meta.get("goal_encoding", "onehot")
+    if goal_encoding not in ("onehot", "embedding") or (task != "in" and version < 5):
+        raise PolicyCheckpointError(f"{directory} describes an impossible policy (task {task!r}, goal encoding "
+                                    f"{goal_encoding!r}, format {version}); retrain with `narrated train-policy`")
     goal_features = 0 if task == "in" else int(meta.get("goal_features", len(RELATIONS)))
     space = observation_space(obs_mode, goal_features)
     if obs_mode == "rgb":  # SB3 trains on channel-first images
@@ -143,7 +147,7 @@ def load_policy(directory: str | Path) -> Policy:
                                     f"network's weights ({_first_line(error)}); retrain with "
                                     "`narrated train-policy`") from error
     q_net.eval()
-    return Policy(q_net, obs_mode, meta.get("config", {}), task, goal_encoding)
+    return Policy(q_net, obs_mode, meta.get("config", {}), task, goal_encoding, goal_features)
 
 
 def _read_meta(directory: Path) -> dict:

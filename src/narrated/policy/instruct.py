@@ -38,6 +38,10 @@ class Config:
     detector: bool = True
     """Also ask the reward detector whether the goal was achieved."""
 
+    def __post_init__(self) -> None:
+        if self.video is not None and Path(self.video).suffix.lower() != ".mp4":
+            raise InstructionError(f"--video {self.video}: videos are written as mp4; give a path ending in .mp4")
+
 
 def _supported(relation: str) -> tuple[set[str], set[str]]:
     """(references, subjects) the env has for a relation, over both splits."""
@@ -124,6 +128,11 @@ def instruct(config: Config, scorer=None) -> dict:
     policy = load(config.policy)
     task_from_sentence(config.sentence, policy.relations)
     env = PlaceObjectEnv(obs_mode=policy.obs_mode, task=task, instruction=config.sentence, **policy.env_kwargs())
+    if env.goal_features != policy.goal_features:
+        env.close()
+        raise InstructionError(f"the policy expects {policy.goal_features} goal features but its goal encoding "
+                               f"({policy.goal_encoding}) gives {env.goal_features} with this reward detector; "
+                               "retrain it with `narrated train-policy --task relations`")
     try:
         rollout = record_rollout(env, policy.act, TEST_SEED_START + config.seed, render=config.video is not None)
         verdict = _detector_verdict(env, task, scorer) if config.detector else None

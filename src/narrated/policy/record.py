@@ -184,7 +184,13 @@ def _make_env(config: Config, obs_mode: str):
     if config.env_id not in gym.registry:
         known = ", ".join(sorted(k for k in gym.registry if k.startswith("narrated/")))
         raise ConfigError(f"--env-id {config.env_id!r} is not a registered env; the narrated ones are {known}")
-    return gym.make(config.env_id, obs_mode=obs_mode, split=config.split, reward=config.reward)
+    extra = {}
+    if not config.random and config.policy is not None and config.env_id != "narrated/PlaceObject-v0":
+        from narrated.policy.checkpoint import load_policy
+
+        encoding = load_policy(config.policy).goal_encoding  # an embedding policy needs embedded instructions
+        extra = {"goal_encoding": encoding} if encoding != "onehot" else {}
+    return gym.make(config.env_id, obs_mode=obs_mode, split=config.split, reward=config.reward, **extra)
 
 
 def _actor(config: Config):

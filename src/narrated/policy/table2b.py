@@ -142,11 +142,13 @@ def _run_job(args) -> RelationRun | str:
 
 def run_table(rewards, seeds, timesteps: int, specialist_timesteps: int, output: Path, test_episodes: int,
               curve_every: int, curve_episodes: int, workers: int, specialist: bool = True, obs: str = "object",
-              on_run=None, **train_overrides) -> list[RelationRun]:
-    """All of Table 2b's runs (in `workers` processes); prints and writes the table. Failed runs raise at the end."""
-    import multiprocessing
+              on_run=None, executor: str = "local", ray_address: str | None = None,
+              **train_overrides) -> list[RelationRun]:
+    """All of Table 2b's runs (in `workers` processes, or Ray tasks with ``executor="ray"``); prints and writes
+    the table. Failed runs raise at the end."""
+    from narrated.executors import Resources, make_executor
 
-    output = Path(output)
+    output = Path(output).resolve() if executor == "ray" else Path(output)  # Ray tasks may run elsewhere
     output.mkdir(parents=True, exist_ok=True)
     jobs = [dict(reward=reward, seed=seed, timesteps=timesteps, output=output, test_episodes=test_episodes, obs=obs,
                  curve_every=curve_every, curve_episodes=curve_episodes, **train_overrides)
@@ -157,8 +159,8 @@ def run_table(rewards, seeds, timesteps: int, specialist_timesteps: int, output:
                       test_episodes=test_episodes, obs=obs, specialist=True, **overrides)
                  for reward in rewards for seed in seeds]
     started, runs, failures = time.time(), [], []
-    with multiprocessing.get_context("spawn").Pool(workers, maxtasksperchild=1) as pool:
-        for outcome in pool.imap_unordered(_run_job, jobs):
+    with make_executor(executor, workers, ray_address, maxtasksperchild=1) as pool:
+        for _, outcome in pool.map(_run_job, jobs, Resources(cpus=1)):
             if isinstance(outcome, str):
                 failures.append(outcome)
                 print(f"run failed:\n{outcome}", flush=True)

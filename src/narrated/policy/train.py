@@ -91,6 +91,13 @@ class Config:
     def validate(self) -> None:
         """Raise `narrated.errors.ConfigError` for a setting out of range or inconsistent with another."""
         check_fields(self)
+        from narrated.policy.envs.tasks import weights_problem
+
+        if self.task == "in" and (self.relation_weights is not None or self.goal_encoding != "onehot"):
+            raise ConfigError("--relation-weights and --goal-encoding apply to --task relations only")
+        problem = weights_problem(self.relation_weights)
+        if problem:
+            raise ConfigError(f"--relation-weights: {problem} (in, on, behind, in front of, left of, right of)")
         if self.augment_shift and self.obs != "rgb":
             raise ConfigError("--augment-shift shifts images; it needs --obs rgb (obs='rgb')")
         if self.buffer_size is not None and self.buffer_size < self.batch_size:

@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from narrated.errors import ConfigError, check_fields, validate_on_init
+from narrated.policy.envs.tasks import RELATION_WEIGHTS as TABLE2B_WEIGHTS
 
 STAGES = ("data", "rewards", "figures", "policies", "relations", "report")
 #: One instruction per relation, shown carried out in the report by the six-relation policy (seen objects).
@@ -31,7 +32,7 @@ RELATION_INSTRUCTIONS = ("put the duck inside the red box", "set the cube down o
                          "place the lego behind the blue bowl", "put the mug in front of the green box",
                          "put the ball to the left of the tray", "move the orange to the right of the book")
 #: Relation sampling weights of the six-relation runs (in, on, then the directional ones), as Table 2b's.
-RELATION_WEIGHTS = [2.0, 2.0, 1.0, 1.0, 1.0, 1.0]
+RELATION_WEIGHTS = list(TABLE2B_WEIGHTS)
 #: Instructions the trained policy is shown carrying out in the report (the last two name unseen objects).
 INSTRUCTIONS = ("put the duck inside the red box", "place the lego in the blue bowl",
                 "put the teddy bear into the purple basket", "drop the can inside the box")

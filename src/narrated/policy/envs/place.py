@@ -149,8 +149,8 @@ class PlaceObjectEnv(gym.Env):
             raise ValueError(f"split must be 'seen' or 'unseen', got {split!r}")
         if box_source not in BOX_SOURCES:
             raise ValueError(f"box_source must be one of {BOX_SOURCES}, got {box_source!r}")
-        if task is not None and self.relations is None and task.relation != "in":
-            raise ValueError(f"PlaceObject-v0 places objects in containers; for {task.relation!r} pass relations=")
+        if task is not None and task.relation not in (self.relations or ("in",)):
+            raise ValueError(f"the task asks for {task.relation!r}, which relations={self.relations!r} leaves out")
         self.obs_mode, self.split, self.task, self.shaped = obs_mode, split, task, shaped
         self.box_source = box_source
         self.render_mode = render_mode

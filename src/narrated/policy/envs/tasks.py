@@ -68,6 +68,20 @@ RELATION_ASSETS: dict[str, dict[str, tuple[tuple[str, ...], tuple[str, ...]]]] =
     **{relation: {split: (DIRECTIONAL_REFERENCES[split], SUBJECTS[split]) for split in SPLITS}
        for relation in RELATIONS[2:]},
 }
+#: Relation sampling weights of Table 2b's six-relation runs and the shipped policy (in, on, behind, in front of,
+#: left of, right of): the two precise tasks twice as often as each directional one (docs/policy.md says why).
+RELATION_WEIGHTS = (2.0, 2.0, 1.0, 1.0, 1.0, 1.0)
+
+
+def weights_problem(weights, count: int = len(RELATIONS)) -> str | None:
+    """What is wrong with relation sampling weights (None: nothing): `count` non-negative numbers, not all 0."""
+    if weights is None:
+        return None
+    if len(weights) != count or min(weights) < 0 or sum(weights) <= 0:
+        return f"relation weights must be {count} non-negative numbers, not all 0; got {tuple(weights)!r}"
+    return None
+
+
 #: What a sentence says for each relation ("put the duck <phrase> the red box").
 RELATION_PHRASES = {"in": "inside", "on": "on top of", "behind": "behind", "in front of": "in front of",
                     "left of": "to the left of", "right of": "to the right of"}
