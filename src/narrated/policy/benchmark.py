@@ -13,7 +13,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Literal
 
-from narrated.errors import ConfigError
+from narrated.errors import ConfigError, NarratedError
 from narrated.policy.envs.tasks import RELATION_WEIGHTS
 
 PAPER = {
@@ -116,15 +116,18 @@ def run(config: Config) -> None:
         jobs += [("object", "oracle", False, seed) for seed in config.seeds[: config.ablation_seeds or None]]
     jobs.sort(key=lambda job: job[0] != "rgb")  # the long RGB runs first, so the workers finish together
     started = time.time()
-    rows, curves = [], {}
+    rows, curves, failures = [], {}, []
     with (out / "table.csv").open("w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(["net", "reward", "shaped", "seed", "timesteps", "seen", "unseen", "train_s", "peak_rss_gb"])
         # A fresh process per local run (its own peak RSS); one Ray task per run with --executor ray.
         with make_executor(config.executor, config.workers, config.ray_address, maxtasksperchild=1) as executor:
             for _, (row, curve) in executor.map(_run_job, [(config, job) for job in jobs], Resources(cpus=1)):
-                if curve is None:  # the run failed; its error is in row
-                    print(f"run failed: {row}", flush=True)
+                if curve is None:  # the run failed: row is [job, traceback]
+                    job, trace = row
+                    print(f"run failed: {job}\n{trace}", flush=True)
+                    failures.append(f"{NET_NAMES.get(job[0], job[0])}({REWARD_NAMES.get(job[1], job[1])}) seed "
+                                    f"{job[3]}: {trace.strip().splitlines()[-1]}")
                     continue
                 writer.writerow(row)
                 handle.flush()
@@ -136,6 +139,15 @@ def run(config: Config) -> None:
     _print_table(rows, time.time() - started, out / "table.md")
     if config.curve_every:
         _plot(curves, out / "learning_curves.png")
+    if failures:
+        raise BenchmarkError(f"{len(failures)} of {len(jobs)} runs failed ({'; '.join(failures)}); table.csv holds "
+                             f"the {len(rows)} that finished")
+
+
+class BenchmarkError(NarratedError):
+    """Some of a benchmark's runs failed (the others' rows are kept)."""
+
+    exit_code = 1
 
 
 def _key(row: list) -> tuple[str, str, bool]:

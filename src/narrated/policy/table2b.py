@@ -178,7 +178,11 @@ def run_table(rewards, seeds, timesteps: int, specialist_timesteps: int, output:
     if curve_every:
         plot_curves(runs, output / "learning_curves_relations.png")
     if failures:
-        raise RuntimeError(f"{len(failures)} of {len(jobs)} Table 2b runs failed; their tracebacks are printed above")
+        from narrated.policy.benchmark import BenchmarkError
+
+        last = "; ".join(trace.strip().splitlines()[-1] for trace in failures)
+        raise BenchmarkError(f"{len(failures)} of {len(jobs)} Table 2b runs failed ({last}); their tracebacks are "
+                             "printed above, table2b.csv holds the runs that finished")
     return runs
 
 
