@@ -46,17 +46,18 @@ class RelationRun:
 
 
 def evaluate_relations(act, obs_mode: str, episodes: int, relations=RELATIONS, seed_start: int | None = None,
-                       goal_encoding: str = "onehot") -> dict:
+                       goal_encoding: str = "onehot", splits=SPLITS) -> dict:
     """{(relation, split): success by the rule} of a six-relation policy, `episodes` test episodes each."""
     from narrated.policy.envs.place import TEST_SEED_START, PlaceObjectEnv
     from narrated.policy.evaluate import evaluate
 
     success = {}
     for relation in relations:
-        for split in SPLITS:
+        for split in splits:
             env = PlaceObjectEnv(obs_mode=obs_mode, split=split, relations=(relation,), goal_encoding=goal_encoding)
             try:
-                success[relation, split] = evaluate(act, env, episodes, seed_start or TEST_SEED_START)
+                start = TEST_SEED_START if seed_start is None else seed_start
+                success[relation, split] = evaluate(act, env, episodes, start)
             finally:
                 env.close()
     return success
@@ -123,7 +124,8 @@ class RelationCurve:
                 if self.num_timesteps % outer.every < self.training_env.num_envs:
                     for relation in RELATIONS:
                         success = evaluate_relations(sb3_actor(self.model), outer.obs, outer.episodes, (relation,),
-                                                     TEST_SEED_START, outer.goal_encoding)[relation, "seen"]
+                                                     TEST_SEED_START, outer.goal_encoding,
+                                                     splits=("seen",))[relation, "seen"]
                         outer.curve[relation].append((self.num_timesteps // EPISODE_STEPS, success))
                         self.logger.record(f"eval/test_success_seen/{relation}", success)
                 return True

@@ -337,7 +337,7 @@ def _relations(ctx) -> dict[str, Any]:
     """Table 2b: the six-relation ObjectPolicyNet per reward and seed, per relation; one rollout video each."""
     from narrated.policy.instruct import Config as InstructConfig
     from narrated.policy.instruct import instruct
-    from narrated.policy.table2b import TABLE_HEADER, plot_curves, run_table, table_rows
+    from narrated.policy.table2b import TABLE_HEADER, run_table, table_rows
     from narrated.reward.detector import RewardDetector
 
     params = ctx.params
@@ -348,8 +348,7 @@ def _relations(ctx) -> dict[str, Any]:
                      on_run=lambda fraction: ctx.advance(0.9 * fraction), detector=detector_path,
                      relation_weights=tuple(params["relation_weights"]))
     images = []
-    if params["curve_every"]:
-        plot_curves(runs, ctx.folder / "learning_curves_relations.png")
+    if params["curve_every"]:  # run_table drew it
         images.append([str(ctx.folder / "learning_curves_relations.png"),
                        "Test success per relation (seen objects) against training episodes"])
     multi = [r for r in runs if r.policy == "multi"]
