@@ -62,6 +62,24 @@ def test_resume_skips_finished_and_redoes_half_finished(tmp_path):
     assert generate_dataset(config, progress=False)["skipped"] == 2
 
 
+
+def test_a_retried_video_job_clears_what_its_killed_attempt_left(tmp_path):
+    """A task retried mid-run (Ray re-runs a killed worker's task) removes its own video's temp files only."""
+    from narrated.demos.generate import _worker_job
+
+    config = Config(out=tmp_path / "d", videos=1, seed=5, min_demos=2, max_demos=2, image_size=48)
+    root = tmp_path / "d"
+    for folder in ("videos", "frames", "narration", "meta/episodes"):
+        (root / folder).mkdir(parents=True)
+    ours = root / "videos" / f".{video_id(5)}.x.tmp.mp4"
+    another = root / "videos" / f".{video_id(6)}.y.tmp.mp4"  # a video another worker is writing now
+    ours.write_bytes(b"partial")
+    another.write_bytes(b"in progress")
+    _worker_job((config, root, 5))
+    assert not ours.exists() and another.exists()
+    assert (root / "meta" / "episodes" / f"{video_id(5)}.json").is_file()
+
+
 @pytest.fixture
 def copy_of(tmp_path, tiny_dataset_factory):
     def make():

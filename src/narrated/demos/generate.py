@@ -121,8 +121,7 @@ def generate_dataset(config: Config, progress: bool = True) -> dict[str, Any]:
         return _generate_to_store(config, progress)
     root = local_folder(config.out)
     claim_folder(root, config)
-    for stale in root.rglob(".*.tmp*"):  # an atomic write that a kill cut short
-        stale.unlink()
+    _remove_stale(root)
     (root / "meta" / "episodes").mkdir(parents=True, exist_ok=True)
     seeds = [config.seed + k for k in range(config.videos)]
     todo = [s for s in seeds if not _is_done(root, video_id(s), config.audio)]
@@ -131,6 +130,7 @@ def generate_dataset(config: Config, progress: bool = True) -> dict[str, Any]:
         for _ in tqdm(executor.map(_worker_job, jobs, Resources(cpus=1)), total=len(jobs), desc="videos",
                       disable=not progress):
             pass
+    _remove_stale(root)  # what a killed (and retried) attempt left behind
     episodes = [json.loads((root / "meta" / "episodes" / f"{video_id(s)}.json").read_text()) for s in seeds]
     _assemble(root, episodes)
     write_info(root, _info(config))
@@ -218,11 +218,19 @@ def _is_done(root: Path, vid: str, audio: bool) -> bool:
     return all((root / rel).is_file() for rel in _video_files(vid, audio))
 
 
+def _remove_stale(root: Path, vid: str | None = None) -> None:
+    """Delete the temporary files of atomic writes that a kill cut short (of video `vid` only, if given)."""
+    for stale in root.rglob(f".{vid}.*.tmp*" if vid else ".*.tmp*"):
+        stale.unlink(missing_ok=True)
+
+
 def _worker_job(job) -> None:
     config, root, seed = job
     if isinstance(root, str):  # a store URL: make the video in a scratch folder, then upload it
         return _store_job(config, root, seed)
     from narrated.sim import TabletopScene
+
+    _remove_stale(root, video_id(seed))  # a retried task clears what its killed attempt left
 
     # A fresh physics client per video: body ids and physics then depend on the seed alone, not on
     # which worker ran which videos before, so resumed and parallel runs give the same files.
