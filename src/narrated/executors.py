@@ -5,7 +5,8 @@ seed; `narrated benchmark policies`: one policy run) hands its units to an `Exec
 
 - `LocalExecutor` is the process pool the commands always used (spawned processes, one physics client
   each); with one worker (and no `maxtasksperchild`) it runs the units in this process.
-- `RayExecutor` makes each unit one Ray task with its resources declared (`Resources`: CPUs, GPUs) and
+- `RayExecutor` makes each unit one Ray task with its resources declared (`Resources`: CPUs, GPUs; a
+  unit asking for more GPUs than the cluster has is refused up front rather than left pending forever) and
   Ray's task retries, so a worker killed mid-unit is run again. ``address=None`` starts a local Ray on
   demand (``workers`` CPUs, no dashboard) and shuts it down afterwards; ``"auto"`` joins the cluster
   this machine is part of; ``"ray://host:10001"`` connects through Ray Client.
@@ -17,6 +18,7 @@ alone (seeded), so that where it runs never changes what it returns; `Executor.m
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
@@ -30,10 +32,24 @@ EXECUTORS = ("local", "ray")
 
 @dataclass(frozen=True)
 class Resources:
-    """What one unit of work needs from the node that runs it."""
+    """What one unit of work needs from the node that runs it.
+
+    Attributes:
+        cpus: CPUs (Ray's ``num_cpus``).
+        gpus: GPUs (Ray's ``num_gpus``; a fraction such as 0.5 lets two units share one). Only Ray places
+            units by GPUs: the local executor refuses ``gpus > 0`` (`check_gpus`). Ray makes the GPUs it gives
+            a unit its only visible ones (``CUDA_VISIBLE_DEVICES``); the unit itself must use them.
+    """
 
     cpus: float = 1.0
     gpus: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name, value in (("cpus", self.cpus), ("gpus", self.gpus)):
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+                raise ConfigError(f"Resources({name}={value!r}): {name} per unit must be a finite number >= 0")
+        if self.cpus == 0 and self.gpus == 0:
+            raise ConfigError("Resources(cpus=0, gpus=0): a unit of work needs at least some CPU or GPU")
 
 
 class Executor(Protocol):
@@ -72,7 +88,10 @@ class LocalExecutor:
 
     def map(self, fn: Callable[[Any], Any], items: Sequence[Any],
             resources: Resources | None = None) -> Iterator[tuple[int, Any]]:
-        """See `Executor.map`; `resources` is not needed here (the pool size is the limit)."""
+        """See `Executor.map`; `resources` is not needed here (the pool size is the limit), but GPUs are
+        refused: the local pool does not place units by GPUs (`check_gpus`)."""
+        if resources is not None:
+            check_gpus("local", resources.gpus)
         items = list(items)
         if self.maxtasksperchild is None and (self.workers == 1 or len(items) <= 1):
             for index, item in enumerate(items):
@@ -136,6 +155,12 @@ class RayExecutor:
         """See `Executor.map`: one task per item with `resources` (default one CPU) declared."""
         ray = _import_ray()
         resources = resources or Resources()
+        if resources.gpus > 0:
+            have = float(ray.cluster_resources().get("GPU", 0))
+            if have < resources.gpus:
+                raise ConfigError(f"--gpus-per-run {resources.gpus:g}: the Ray cluster has {have:g} GPUs, so no "
+                                  "run could ever start; connect to a cluster with GPU nodes (--ray-address) or "
+                                  "drop --gpus-per-run")
         task = ray.remote(fn).options(num_cpus=resources.cpus, num_gpus=resources.gpus,
                                       max_retries=self.max_retries, retry_exceptions=False)
         items = list(items)
@@ -173,9 +198,25 @@ def make_executor(executor: str = "local", workers: int = 1, ray_address: str | 
     return RayExecutor(ray_address or os.environ.get("NARRATED_RAY_ADDRESS") or None, workers)
 
 
-def check_executor(executor: str, ray_address: str | None) -> None:
-    """Raise `ConfigError` for an unknown `--executor` or a `--ray-address` without ``--executor ray``."""
+def check_executor(executor: str, ray_address: str | None, gpus_per_run: float = 0.0) -> None:
+    """Raise `ConfigError` for an unknown `--executor`, a `--ray-address` without ``--executor ray``, or a
+    `--gpus-per-run` the executor cannot give (`check_gpus`)."""
     if executor not in EXECUTORS:
         raise ConfigError(f"--executor {executor!r} is not one of {', '.join(EXECUTORS)}; choose one of them")
     if ray_address and executor != "ray":
         raise ConfigError("--ray-address is given but --executor is local; add --executor ray or drop it")
+    check_gpus(executor, gpus_per_run)
+
+
+def check_gpus(executor: str, gpus_per_run: float) -> None:
+    """Raise `ConfigError` unless `gpus_per_run` (``--gpus-per-run``) is a number >= 0 that `executor` can
+    give: GPUs per unit are Ray's to place (``num_gpus``); the local pool runs every unit on this machine as
+    it is, so it refuses them rather than ignore them."""
+    if (isinstance(gpus_per_run, bool) or not isinstance(gpus_per_run, (int, float))
+            or not math.isfinite(gpus_per_run) or gpus_per_run < 0):
+        raise ConfigError(f"--gpus-per-run must be a number >= 0 (1: a GPU per run; 0.5: two runs share one), "
+                          f"got {gpus_per_run!r}")
+    if gpus_per_run > 0 and executor != "ray":
+        raise ConfigError(f"--gpus-per-run {gpus_per_run:g} asks Ray to give each run a GPU, but --executor is "
+                          "local, which places nothing by GPUs; add --executor ray (with --ray-address for a "
+                          "cluster) or drop --gpus-per-run")

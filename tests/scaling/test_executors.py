@@ -86,3 +86,54 @@ def test_benchmark_rewards_runs_one_unit_per_seed_in_seed_order(monkeypatch, tmp
     assert benchmark.run_seeds(config) == [{"seed": s, "videos": 2} for s in range(3)]
     with pytest.raises(ConfigError, match="--executor 'slurm' is not one of"):
         benchmark.Config(executor="slurm")
+
+
+def test_gpus_per_run_are_checked_and_the_local_pool_refuses_them():
+    from narrated.executors import check_executor
+
+    check_executor("ray", None, 1)
+    check_executor("local", None, 0)
+    with pytest.raises(ConfigError, match="--gpus-per-run 1 asks Ray to give each run a GPU, but --executor is local"):
+        check_executor("local", None, 1)
+    for bad in (-1, float("nan"), True, "1"):
+        with pytest.raises(ConfigError, match="--gpus-per-run must be a number >= 0"):
+            check_executor("ray", None, bad)
+    with pytest.raises(ConfigError, match=r"Resources\(gpus=-0.5\)"):
+        Resources(gpus=-0.5)
+    with pytest.raises(ConfigError, match="--executor is local"):  # also at the seam itself, not only the flag
+        list(LocalExecutor(1).map(json.dumps, [1], Resources(cpus=1, gpus=1)))
+
+
+def test_ray_refuses_more_gpus_than_the_cluster_has(local_ray):
+    assert local_ray.cluster_resources().get("GPU", 0) == 0  # the tests' Ray: 2 CPUs, no GPU
+    with RayExecutor(workers=1) as executor, pytest.raises(ConfigError, match="the Ray cluster has 0 GPUs"):
+        list(executor.map(json.dumps, [1], Resources(cpus=1, gpus=1)))
+
+
+GPU_TASK = """
+import json, os, sys
+import ray
+from narrated.executors import RayExecutor, Resources
+
+def where(_):
+    return {"gpu_ids": [str(g) for g in ray.get_gpu_ids()], "visible": os.environ.get("CUDA_VISIBLE_DEVICES")}
+
+ray.init(address="local", num_cpus=2, num_gpus=2, include_dashboard=False, log_to_driver=False,
+         _node_ip_address="127.0.0.1")  # two GPUs declared (none needed): Ray hands them out all the same
+with RayExecutor(workers=2) as executor:
+    print(json.dumps(dict(executor.map(where, [0, 1], Resources(cpus=1, gpus=1)))))
+"""
+
+
+def test_ray_tasks_get_the_gpus_they_ask_for(tmp_path):
+    """Each task with ``Resources(gpus=1)`` is given one GPU of its own (a local Ray declared with 2 GPUs, in a
+    process of its own: ~12 s)."""
+    import subprocess
+    import sys
+
+    pytest.importorskip("ray")
+    done = subprocess.run([sys.executable, "-c", GPU_TASK], capture_output=True, text=True, timeout=300,
+                          cwd=tmp_path, check=True)
+    given = json.loads(done.stdout.strip().splitlines()[-1])
+    assert [len(g["gpu_ids"]) for g in given.values()] == [1, 1]  # one GPU each, told to CUDA too
+    assert all(g["visible"] == g["gpu_ids"][0] for g in given.values())
