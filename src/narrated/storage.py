@@ -77,15 +77,24 @@ class Store:
 
     def files(self) -> set[str]:
         """Every file below the folder, as paths relative to it (empty if the folder is not there)."""
+        return set(self.listing())
+
+    def listing(self, fresh: bool = False) -> dict[str, dict[str, Any]]:
+        """Every file below the folder with its fsspec details (size, ETag or modification time), by path
+        relative to the folder; empty if the folder is not there. `fresh`: ask the store, not fsspec's cache
+        of earlier listings (to see changes that another process made)."""
+        if fresh:
+            self.fs.invalidate_cache(self.root)
         try:
-            found = self.fs.find(self.root)
+            found = self.fs.find(self.root, detail=True)
         except FileNotFoundError:
-            return set()
+            return {}
         except Exception as error:  # noqa: BLE001  (the first contact: credentials, endpoint, bucket)
             raise PathError(f"{self.url}: cannot list the store ({type(error).__name__}: {error}); check the URL, "
                             "the credentials and --storage-options (e.g. the endpoint_url)") from None
         prefix = self.root + "/"
-        return {p[len(prefix):] for p in found if p.startswith(prefix)}
+        return {p[len(prefix):]: info for p, info in found.items()
+                if p.startswith(prefix) and info.get("type", "file") != "directory"}
 
     def read_text(self, rel: str) -> str | None:
         """The text of `rel`, or None if there is no such file."""
@@ -132,3 +141,259 @@ def open_store(location: str | os.PathLike, options: dict[str, Any] | str | None
     if not is_remote(location):
         raise PathError(f"{location} is a local folder, not a store URL")
     return Store(str(location), parse_options(options) if isinstance(options, str) or options is None else options)
+
+
+# ------------------------------------------------------------------------------------ inputs and outputs
+# The datasets and checkpoints a command reads, and the checkpoints it writes, may live in a store too:
+# `fetch` mirrors a store folder into a local cache and returns the local copy; `staged` gives a command a
+# local folder to write into and uploads it (`publish`) when the command succeeds.
+
+#: Environment variable with the fsspec options (JSON) of store URLs given to commands without
+#: ``--storage-options`` (all but `narrated generate`); boto's own variables work as well.
+OPTIONS_ENV = "NARRATED_STORAGE_OPTIONS"
+#: Environment variable naming the local cache of `fetch` and `staged` (default ``~/.cache/narrated``).
+CACHE_ENV = "NARRATED_CACHE"
+
+
+def cache_root() -> Path:
+    """The local folder holding copies of store folders: ``$NARRATED_CACHE``, else ``$XDG_CACHE_HOME/narrated``,
+    else ``~/.cache/narrated``."""
+    if os.environ.get(CACHE_ENV):
+        return Path(os.environ[CACHE_ENV])
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "narrated"
+
+
+def _options(options: dict[str, Any] | str | None) -> dict[str, Any]:
+    if options is None:
+        options = os.environ.get(OPTIONS_ENV)
+    return parse_options(options) if isinstance(options, str) or options is None else options
+
+
+def _key(url: str) -> str:
+    import hashlib
+
+    return hashlib.sha256(url.rstrip("/").encode()).hexdigest()[:20]
+
+
+def _is_temporary(rel: str) -> bool:
+    """A hidden name anywhere in `rel` (``.x.tmp-...`` keys of killed uploads, ``.commit``, ``.resume.old``)."""
+    return any(part.startswith(".") for part in rel.split("/"))
+
+
+def _version(info: dict[str, Any]) -> str:
+    """What identifies a file's content in a listing: its size and the store's ETag/checksum/modification time."""
+    for key in ("ETag", "etag", "md5Hash", "md5", "crc32c", "checksum", "LastModified", "last_modified", "mtime",
+                "updated", "created"):
+        if info.get(key) is not None:
+            return f"{info.get('size')}:{info[key]}"
+    return str(info.get("size"))
+
+
+def _plain_md5(info: dict[str, Any]) -> str | None:
+    """The MD5 of a file's bytes where its listing gives one (an S3 ETag of a single-part upload)."""
+    import re
+
+    tag = str(info.get("ETag") or info.get("etag") or "").strip('"')
+    return tag if re.fullmatch(r"[0-9a-f]{32}", tag) else None
+
+
+def _digest(listing: dict[str, dict[str, Any]]) -> str:
+    import hashlib
+
+    text = json.dumps({rel: _version(info) for rel, info in sorted(listing.items())}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:20]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _remove_stale_partials(parent: Path) -> None:
+    """Delete the ``.partial-<pid>-*`` download folders under `parent` whose process is gone (killed)."""
+    import shutil
+
+    for partial in parent.glob(".partial-*"):
+        pid = partial.name.split("-")[1]
+        if not pid.isdigit() or not _alive(int(pid)):
+            shutil.rmtree(partial, ignore_errors=True)
+
+
+def _download(store: Store, listing: dict[str, dict[str, Any]], parent: Path) -> Path:
+    """Download the files of `listing` into a new ``parent/.partial-<pid>-<random>`` folder, each checked
+    against its listing (size; MD5 where the store gives one); returns that folder."""
+    import hashlib
+
+    parent.mkdir(parents=True, exist_ok=True)
+    import shutil
+
+    partial = parent / f".partial-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+    partial.mkdir()
+    try:
+        for rel, info in sorted(listing.items()):
+            local = partial / rel
+            if not local.resolve().is_relative_to(partial.resolve()):
+                raise PathError(f"{store.url}: the key {rel!r} leads outside the folder; refusing to copy it")
+            store.get(rel, local)
+            size, md5 = info.get("size"), _plain_md5(info)
+            if (size is not None and local.stat().st_size != size) or (
+                    md5 is not None and hashlib.md5(local.read_bytes()).hexdigest() != md5):
+                raise PathError(f"{store.url}/{rel} changed while it was being copied (size or checksum differs "
+                                "from the listing); run the command again")
+    except BaseException:  # a failed copy leaves nothing (a killed one: `_remove_stale_partials`)
+        shutil.rmtree(partial, ignore_errors=True)
+        raise
+    return partial
+
+
+def fetch(location: str | os.PathLike | None, options: dict[str, Any] | str | None = None,
+          what: str = "--data") -> Path | None:
+    """The local folder of a dataset or checkpoint: a local path (or ``file://`` URL) as it is; a store URL
+    copied into the local cache (`cache_root`) first.
+
+    The copy is content-checked: the store's listing (every file's size and ETag or modification time) names
+    the copy (``<cache>/stores/<url key>/<listing digest>``), so it is downloaded again exactly when the
+    store's files changed, and used as it is otherwise. A download goes into a ``.partial-<pid>-*`` folder
+    that is renamed into place only when every file arrived and matched the listing: a killed download never
+    leaves a folder that looks complete (its partial folder is removed by the next `fetch`). Older copies of
+    the same URL are removed once a newer one is in place. Hidden keys (a killed upload's temporary keys)
+    are not copied.
+
+    Args:
+        location: the folder; None is passed through (an optional input left out).
+        options: the filesystem's keyword arguments (a dict or JSON); None: ``$NARRATED_STORAGE_OPTIONS``.
+        what: the flag that named it, for error messages.
+
+    Raises:
+        PathError: the store cannot be reached, holds nothing at `location`, or changed during the copy.
+    """
+    import shutil
+
+    if location is None:
+        return None
+    if not is_remote(location):
+        return local_folder(location)
+    url = str(location).rstrip("/")
+    store = Store(url, _options(options))
+    listing = {rel: info for rel, info in store.listing(fresh=True).items() if not _is_temporary(rel)}
+    if not listing:
+        raise PathError(f"{what} {url}: the store holds nothing there; check the URL (bucket and folder) or "
+                        "write it first (e.g. `narrated generate --out URL`)")
+    parent = cache_root() / "stores" / _key(url)
+    final = parent / _digest(listing)
+    if final.is_dir():
+        return final
+    _remove_stale_partials(parent)
+    partial = _download(store, listing, parent)
+    try:
+        os.rename(partial, final)  # atomic; another process may have placed the same copy first
+    except OSError:
+        shutil.rmtree(partial, ignore_errors=True)
+        if not final.is_dir():
+            raise
+    for older in parent.iterdir():
+        if older != final and not older.name.startswith("."):
+            shutil.rmtree(older, ignore_errors=True)
+    return final
+
+
+def publish(local: str | os.PathLike, location: str, options: dict[str, Any] | str | None = None,
+            last: tuple[str, ...] = ("config.json",)) -> int:
+    """Upload the local folder `local` to the store folder `location`, mirroring it; returns the files uploaded.
+
+    Each file goes up atomically (`Store.put`); a file named in `last` (a checkpoint's record, which says
+    the folder is complete) is removed from the store first and uploaded after every other file, so a
+    killed upload leaves a folder without it (refused as incomplete), never one that looks complete with
+    another version's files. Files the store holds that `local` no longer has are then deleted. Hidden
+    files and folders (temporary files, resume state such as ``.resume.old``) are not uploaded.
+    """
+    store = Store(str(location).rstrip("/"), _options(options))
+    root = Path(local)
+    files = sorted(str(p.relative_to(root)) for p in root.rglob("*")
+                   if p.is_file() and not _is_temporary(str(p.relative_to(root))))
+    before = store.listing(fresh=True)
+    for rel in last:
+        if rel in before:
+            store.remove(rel)
+    for rel in sorted(files, key=lambda r: (r in last, r)):
+        store.put(root / rel, rel)
+    for rel in sorted(set(before) - set(files)):
+        store.remove(rel)
+    return len(files)
+
+
+class Staged:
+    """Where a command writes an output folder named by a store URL: see `staged`."""
+
+    def __init__(self, location: str, options: dict[str, Any] | str | None = None, what: str = "--out") -> None:
+        self.url = str(location).rstrip("/")
+        self.options = _options(options)
+        self.what = what
+        # <cache>/outputs/<url key>/<the URL's last part>: the folder has the name the URL gives it.
+        self.folder = cache_root() / "outputs" / _key(self.url) / (posixpath.basename(self.url) or "root")
+        self._record = self.folder.parent / ".synced.json"
+
+    def prepare(self) -> Path:
+        """The local folder, holding the store's current files (or, if the store has not changed since the
+        last upload from here, the local folder as a killed run left it, so that ``--resume`` resumes)."""
+        import shutil
+
+        store = Store(self.url, self.options)
+        listing = {rel: info for rel, info in store.listing(fresh=True).items() if not _is_temporary(rel)}
+        digest = _digest(listing)
+        try:
+            synced = json.loads(self._record.read_text())["store"]
+        except (OSError, ValueError, KeyError, TypeError):
+            synced = None
+        if synced == digest and self.folder.is_dir():
+            return self.folder
+        parent = self.folder.parent
+        _remove_stale_partials(parent)
+        partial = _download(store, listing, parent)
+        if self.folder.exists():
+            shutil.rmtree(self.folder)
+        os.rename(partial, self.folder)
+        self._write_record(digest)
+        return self.folder
+
+    def finish(self, last: tuple[str, ...] = ("config.json",)) -> None:
+        """Upload the local folder to the store (`publish`) and note what the store now holds."""
+        publish(self.folder, self.url, self.options, last)
+        store = Store(self.url, self.options)
+        self._write_record(_digest({rel: info for rel, info in store.listing(fresh=True).items()
+                                    if not _is_temporary(rel)}))
+
+    def _write_record(self, digest: str) -> None:
+        tmp = self._record.with_name(f".{self._record.name}.tmp-{uuid.uuid4().hex[:8]}")
+        tmp.write_text(json.dumps({"url": self.url, "store": digest}))
+        os.replace(tmp, self._record)
+
+
+def staged(location: str | os.PathLike, options: dict[str, Any] | str | None = None, what: str = "--out",
+           last: tuple[str, ...] = ("config.json",)):
+    """A context manager giving the local folder a command writes its output folder (a checkpoint) into.
+
+    A local path (or ``file://`` URL) is that folder itself, and nothing else happens. For a store URL the
+    folder is ``<cache>/outputs/<url key>/<last part of the URL>``, filled with what the store holds (so
+    ``--resume`` continues a run another machine uploaded); when the block ends without an exception it is
+    uploaded with `publish` (atomic per file, the record named in `last` last). A run that fails or is killed
+    uploads nothing and leaves the local folder as it was, so that running it again with ``--resume``
+    continues it.
+    """
+    import contextlib
+
+    @contextlib.contextmanager
+    def manage():
+        if not is_remote(location):
+            yield local_folder(location)
+            return
+        stage = Staged(str(location), options, what)
+        yield stage.prepare()
+        stage.finish(last)
+
+    return manage()

@@ -135,8 +135,9 @@ def load_checkpoint(folder: str | Path):
 
     from narrated.reward.model import ModelConfig, RelationModule
     from narrated.reward.vocab import Vocabulary
+    from narrated.storage import fetch
 
-    folder = Path(folder)
+    folder = fetch(folder, what="checkpoint")  # a store URL: its local copy
     config = read_config(folder)
     for name in FILES:
         path = folder / name
