@@ -9,8 +9,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+#: The viewer-relative relations (see `narrated.sim.relations`), in the order of `RELATIONS`.
+DIRECTIONAL: tuple[str, ...] = ("behind", "in front of", "left of", "right of")
 #: Canonical spatial relations supported end to end, in a fixed order (used as class indices).
-RELATIONS: tuple[str, ...] = ("in", "on", "behind", "in front of", "left of", "right of")
+RELATIONS: tuple[str, ...] = ("in", "on", *DIRECTIONAL)
 
 #: Relations that are each other's mirror image (subject and object swapped).
 INVERSE_RELATION: dict[str, str] = {

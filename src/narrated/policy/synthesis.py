@@ -5,7 +5,8 @@ robot-free Bullet scene (the paper's "retrieve 3D models and import them in a ph
 samples `samples` physically plausible placements of the subject around the container, renders each
 with the scene's default camera (the detector's), scores the (subject box, container box) pairs with
 the relation module in one batch (identities are known, so only the relation matters), and keeps the
-best placement's centre as the goal. Goals are cached per episode.
+best placement's centre as the goal. Goals are cached per episode. The candidate points are drawn
+with `narrated.sim.placement`.
 
 Plausible placements, the subject upright (as the gripper holds it), by the sentence's relation:
 
@@ -28,6 +29,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from narrated.sim.placement import disc_xy, footprint_corners, outside_footprint, over_top_xy
 
 #: A subject whose centre is this far inside the container's inner wall rests on its floor (m).
 INSIDE_MARGIN = 0.005
@@ -110,34 +113,20 @@ class GoalSynthesizer:
         scene.place(subject, (0.0, 0.0, 1.0), 0.0)
         low, high = scene.aabb(subject)
         half = (high - low) / 2
-        corners = np.array([[sx * half[0], sy * half[1]] for sx in (-1, 1) for sy in (-1, 1)])
         rng = np.random.default_rng([episode.seed, 7])
         relation = episode.task.relation
         if relation == "in":
-            return self._sample_in(scene, episode, reference, rng, half, corners)
+            return self._sample_in(scene, episode, reference, rng, half)
         ref_low, ref_high = scene.aabb(reference)
         middle = (ref_low[:2] + ref_high[:2]) / 2
         if relation == "on":
             around = self.samples // 2
-            top = middle + rng.uniform(-1, 1, (self.samples - around, 2)) * 0.8 * (ref_high[:2] - ref_low[:2]) / 2
+            top = over_top_xy(ref_low, ref_high, rng.uniform(-1, 1, (self.samples - around, 2)) * 0.8)
             on_top = [np.array([*xy, ref_high[2] + half[2] + 0.0005]) for xy in top]
-            return on_top + self._on_table(_disc(rng, middle, self.radius, around), corners, half, ref_low, ref_high)
-        return self._on_table(_disc(rng, middle, self.directional_radius, self.samples), corners, half, ref_low,
-                              ref_high)
+            return on_top + outside_footprint(disc_xy(rng, middle, self.radius, around), half, ref_low, ref_high)
+        return outside_footprint(disc_xy(rng, middle, self.directional_radius, self.samples), half, ref_low, ref_high)
 
-    @staticmethod
-    def _on_table(centres, corners, half, ref_low, ref_high) -> list[np.ndarray]:
-        """The centres whose footprint lies wholly outside the reference's, resting on the table."""
-        kept = []
-        for centre in centres:
-            points = centre + corners
-            overlap_x = points[:, 0].min() <= ref_high[0] and points[:, 0].max() >= ref_low[0]
-            overlap_y = points[:, 1].min() <= ref_high[1] and points[:, 1].max() >= ref_low[1]
-            if not (overlap_x and overlap_y):
-                kept.append(np.array([*centre, half[2] + 0.0005]))
-        return kept
-
-    def _sample_in(self, scene, episode, container: int, rng, half, corners) -> list[np.ndarray]:
+    def _sample_in(self, scene, episode, container: int, rng, half) -> list[np.ndarray]:
         from narrated.sim.assets import WALL_THICKNESS, asset
 
         spec = asset(episode.task.container)
@@ -145,7 +134,7 @@ class GoalSynthesizer:
         round_ = spec.primitive == "ring"
         around = self.samples // 2
         cx, cy = episode.container_xy
-        centres = list(_disc(rng, (cx, cy), self.radius, around))
+        centres = list(disc_xy(rng, (cx, cy), self.radius, around))
         # the other half over the container's opening, or almost none would rest inside it
         yaw = episode.container_yaw
         for lx, ly in rng.uniform(-1, 1, (self.samples - around, 2)) * (inner_x, inner_y):
@@ -153,6 +142,7 @@ class GoalSynthesizer:
                                      cy + math.sin(yaw) * lx + math.cos(yaw) * ly]))
         cos, sin = math.cos(-yaw), math.sin(-yaw)
         floor_z = scene.pose(container)[0][2] + WALL_THICKNESS
+        corners = footprint_corners(half)
         positions = []
         for centre in centres:
             offsets = centre + corners - (cx, cy)
@@ -184,10 +174,3 @@ class GoalSynthesizer:
             self._scene.set_static(self._bodies[name])
         return self._bodies[name]
 
-
-def _disc(rng: np.random.Generator, centre, radius: float, count: int) -> list[np.ndarray]:
-    """`count` points uniform in the disc of `radius` around `centre` (x, y)."""
-    angle = rng.uniform(0, 2 * math.pi, count)
-    distance = radius * np.sqrt(rng.uniform(0, 1, count))
-    cx, cy = centre
-    return [np.array([cx + d * math.cos(a), cy + d * math.sin(a)]) for a, d in zip(angle, distance, strict=True)]

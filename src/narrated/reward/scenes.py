@@ -3,7 +3,8 @@
 `BoxExamples` is the one container of (sentence, subject box, object box) rows that every stage of
 reward learning passes around: the static pretraining set, hard-negative pairs from demonstrations,
 and the benchmark images. `PairRenderer` puts a pair of catalogue assets on the table in a requested
-relation (placements like the scripted teacher's), checks the ground-truth rule and renders the boxes.
+relation (placements from `narrated.sim.placement`, as the scripted teacher's), checks the ground-truth rule
+and renders the boxes.
 """
 
 from __future__ import annotations
@@ -15,8 +16,8 @@ import numpy as np
 
 from narrated.goals import RELATIONS
 from narrated.sim.assets import AssetSpec, catalogue
+from narrated.sim.placement import ON_SPREAD, beside_xy, into_xy, over_top_xy, within
 
-DIRECTIONAL = ("behind", "in front of", "left of", "right of")
 #: Table area (x, y; m) where pairs are placed: well inside the camera's view.
 PLACEMENT_AREA = ((-0.12, 0.12), (-0.16, 0.16))
 
@@ -183,35 +184,28 @@ class PairRenderer:
         return None
 
     def _target(self, ref: int, spec: AssetSpec, placement: str, rng: np.random.Generator, distance):
+        """Where to drop the subject for `placement`: (x, y, z) over the reference for "in" / "on", else (x, y)
+        on the table, or None when that is off `PLACEMENT_AREA`."""
         scene = self.scene
         low, high = scene.aabb(ref)
         centre = (low + high) / 2
         if placement == "in":
-            spread = 0.3 * min(spec.dims[0], spec.dims[1])
-            xy = scene.pose(ref)[0][:2] + rng.uniform(-spread, spread, 2)
+            xy = into_xy(scene.pose(ref)[0][:2], spec, rng)
             return (xy[0], xy[1], high[2] + 0.04)
         if placement == "on":
-            xy = centre[:2] + rng.uniform(-0.3, 0.3, 2) * (high[:2] - low[:2]) / 2
+            xy = over_top_xy(low, high, rng.uniform(-ON_SPREAD, ON_SPREAD, 2))
             return (xy[0], xy[1], high[2] + 0.035)
         if placement == "random":
             angle, radius = rng.uniform(-np.pi, np.pi), rng.uniform(0.0, distance[1])
             xy = centre[:2] + radius * np.array([np.cos(angle), np.sin(angle)])
         else:
-            right, forward = scene.camera.right, scene.camera.forward
-            axis = {"left of": -right, "right of": right, "behind": forward, "in front of": -forward}[placement]
-            across = np.array([-axis[1], axis[0], 0.0])
-            step = rng.uniform(*distance)
-            xy = centre[:2] + (step * axis + rng.uniform(-0.35, 0.35) * step * across)[:2]
-        (x_low, x_high), (y_low, y_high) = PLACEMENT_AREA
-        if not (x_low <= xy[0] <= x_high and y_low <= xy[1] <= y_high):
+            xy = beside_xy(centre[:2], placement, scene.camera.right, scene.camera.forward, rng, distance, 0.35)
+        if not within(xy, PLACEMENT_AREA):
             return None
         return (float(xy[0]), float(xy[1]))
 
 
 def negative_placements(relation: str) -> tuple[str, ...]:
     """Configurations that show a pair *not* in `relation` (checked against the rule afterwards)."""
-    others = tuple(r for r in ("in", "on", *DIRECTIONAL) if r != relation)
+    others = tuple(r for r in RELATIONS if r != relation)
     return (*others, "random")
-
-
-assert set(DIRECTIONAL) | {"in", "on"} == set(RELATIONS)

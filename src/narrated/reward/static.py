@@ -28,10 +28,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from narrated.goals import INVERSE_RELATION
-from narrated.reward.scenes import DIRECTIONAL, BoxExamples, PairRenderer, references_for, subjects_for
+from narrated.goals import DIRECTIONAL, INVERSE_RELATION
+from narrated.reward.scenes import BoxExamples, PairRenderer, references_for, subjects_for
 from narrated.sim.assets import COLORS, AssetSpec
 from narrated.sim.narration import RELATION_PHRASES
+from narrated.sim.placement import allowed_relations
 
 CAPTION_TEMPLATES: tuple[str, ...] = (
     "the {subject} {relation} the {object}",
@@ -64,15 +65,6 @@ class BiasModel:
         if not 0.0 <= strength <= 1.0:
             raise ValueError(f"bias strength must be in [0, 1], got {strength}")
         return cls(category_bias=strength, left_right_flip=0.7 * strength, front_back_flip=0.5 * strength)
-
-
-def allowed_relations(reference: AssetSpec) -> tuple[str, ...]:
-    """Relations an image can show with this reference."""
-    if reference.is_container:
-        return ("in", *DIRECTIONAL)
-    if reference.flat_top:
-        return ("on", *DIRECTIONAL)
-    return DIRECTIONAL
 
 
 def preferred_relation(subject: AssetSpec, reference: AssetSpec) -> str:
@@ -134,7 +126,8 @@ def build_static_set(
                 if rng.random() < 0.35:
                     pool = [a for a in pool if a.is_container] or pool
                 reference = pool[int(rng.integers(len(pool)))]
-                allowed = allowed_relations(reference)
+                # no fit check: a photo may caption a subject "in" a container it overflows
+                allowed = allowed_relations(reference, subject_size=None)
                 if rng.random() < bias.category_bias:
                     said = preferred_relation(subject, reference)
                 else:

@@ -23,12 +23,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from narrated.goals import RELATIONS
-from narrated.sim.assets import COLORS, AssetSpec, catalogue
+from narrated.sim.assets import COLORS, catalogue
 from narrated.sim.narration import narrate
+from narrated.sim.placement import allowed_relations, beside_xy, into_xy, onto_xy, within
 from narrated.sim.scene import FINGER_JOINTS, REST_POSITION, TabletopScene
 
-DIRECTIONAL = ("behind", "in front of", "left of", "right of")
 #: Table area (x, y bounds, m) where the teacher places things: in view and within the arm's reach.
 WORKSPACE = ((-0.16, 0.14), (-0.2, 0.2))
 CARRY_HEIGHT = 0.14
@@ -132,25 +131,6 @@ class Frame:
     gripper_command: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
 
 
-def fits_inside(subject_size, container: AssetSpec, slack: float = 0.004) -> bool:
-    """Whether an object of local extents `subject_size` fits in a container when aligned with it."""
-    inner_x, inner_y, _ = container.dims
-    if container.primitive == "ring":
-        return float(np.hypot(subject_size[0], subject_size[1])) / 2 <= inner_x - slack / 2
-    return subject_size[0] <= 2 * inner_x - slack and subject_size[1] <= 2 * inner_y - slack
-
-
-def allowed_relations(reference: AssetSpec, subject_size=None) -> tuple[str, ...]:
-    """The relations the teacher demonstrates with a reference asset (and a subject of that size)."""
-    if reference.is_container:
-        if subject_size is not None and not fits_inside(subject_size, reference):
-            return DIRECTIONAL
-        return ("in", *DIRECTIONAL)
-    if reference.flat_top:
-        return ("on", *DIRECTIONAL)
-    return DIRECTIONAL
-
-
 def setup_scene(scene: TabletopScene, config: TeacherConfig, rng: np.random.Generator) -> list[int]:
     """Put 1-2 containers and some objects (distinct kinds) on the table at random; return their handles."""
     scene.clear()
@@ -247,12 +227,12 @@ class Teacher:
         scene, (subject, reference) = self.scene, pair
         spec = scene.objects[reference].spec
         now = scene.relations(subject, reference)
-        candidates = [r for r in allowed_relations(spec, scene.objects[subject].size) if r not in now]
+        # only relations the subject can show: "in" a container it fits in
+        candidates = [r for r in allowed_relations(spec, subject_size=scene.objects[subject].size) if r not in now]
         weights = np.array([3.0 if r in ("in", "on") else 1.0 for r in candidates])
         # Relations in a weighted random order: one that the layout makes impossible (behind a
         # reference at the far edge) gives way to the next instead of dropping the demonstration.
         order = rng.choice(len(candidates), size=len(candidates), replace=False, p=weights / weights.sum())
-        p, cid = scene._p, scene.client
         attempts = 0
         for relation in (candidates[i] for i in order):
             for _ in range(self.config.max_plan_attempts):
@@ -263,42 +243,33 @@ class Teacher:
                 yaw = float(rng.uniform(-np.pi, np.pi))
                 if relation == "in":  # aligned with the container, so that it fits
                     yaw = scene.yaw(reference) + float(rng.integers(4)) * np.pi / 2
-                state = p.saveState(physicsClientId=cid)
-                before = {h: scene.centre(h) for h in scene.objects if h != subject}
-                scene.place(subject, target, yaw=yaw)
-                scene.settle()
-                ok = relation in scene.relations(subject, reference) and all(
-                    np.linalg.norm(scene.centre(h) - c) < 0.01 for h, c in before.items()
-                )
-                p.restoreState(stateId=state, physicsClientId=cid)
-                p.removeState(state, physicsClientId=cid)
+                with scene.snapshot():
+                    before = {h: scene.centre(h) for h in scene.objects if h != subject}
+                    scene.place(subject, target, yaw=yaw)
+                    scene.settle()
+                    ok = relation in scene.relations(subject, reference) and all(
+                        np.linalg.norm(scene.centre(h) - c) < 0.01 for h, c in before.items()
+                    )
                 if ok:
                     return relation, target, yaw, attempts
         return None
 
     def _sample_target(self, subject: int, reference: int, relation: str, rng: np.random.Generator):
+        """A drop point (x, y, z) for `subject` in `relation` to `reference`; None if it is off the workspace or
+        too close to another object."""
         scene = self.scene
         size = _size(scene, subject)
-        ref_low, ref_high = (np.asarray(v) for v in scene._p.getAABB(reference, physicsClientId=scene.client))
-        ref_centre = (ref_low + ref_high) / 2
-        spec = scene.objects[reference].spec
+        ref_low, ref_high = scene.aabb(reference)
         if relation == "in":
-            base = scene.pose(reference)[0]
-            spread = 0.3 * min(spec.dims[0], spec.dims[1])
-            xy = base[:2] + rng.uniform(-spread, spread, 2)
+            xy = into_xy(scene.pose(reference)[0][:2], scene.objects[reference].spec, rng)
             return (xy[0], xy[1], ref_high[2] + size[2] / 2 + 0.015)
         if relation == "on":
-            spread = 0.3 * (ref_high[:2] - ref_low[:2]) / 2
-            xy = ref_centre[:2] + rng.uniform(-spread, spread)
+            xy = onto_xy(ref_low, ref_high, rng)
             return (xy[0], xy[1], ref_high[2] + size[2] / 2 + 0.01)
-        right, forward = scene.camera.right, scene.camera.forward
-        axis = {"left of": -right, "right of": right, "behind": forward, "in front of": -forward}[relation]
-        across = np.array([-axis[1], axis[0], 0.0])
-        distance = rng.uniform(*self.config.beside_distance)
-        spread = self.config.beside_spread
-        xy = ref_centre[:2] + (distance * axis + rng.uniform(-spread, spread) * distance * across)[:2]
-        (x_low, x_high), (y_low, y_high) = WORKSPACE
-        if not (x_low <= xy[0] <= x_high and y_low <= xy[1] <= y_high):
+        config, camera = self.config, scene.camera
+        xy = beside_xy(((ref_low + ref_high) / 2)[:2], relation, camera.right, camera.forward, rng,
+                       config.beside_distance, config.beside_spread)
+        if not within(xy, WORKSPACE):
             return None
         others = [h for h in scene.objects if h not in (subject, reference)]
         if any(np.linalg.norm(scene.centre(h)[:2] - xy) < CLEARANCE for h in others):
@@ -391,8 +362,8 @@ class Teacher:
 
 
 def _size(scene: TabletopScene, handle: int) -> np.ndarray:
-    low, high = scene._p.getAABB(handle, physicsClientId=scene.client)
-    return np.asarray(high) - np.asarray(low)
+    low, high = scene.aabb(handle)
+    return high - low
 
 
-__all__ = ["RELATIONS", "Demonstration", "Frame", "Teacher", "TeacherConfig", "allowed_relations", "setup_scene"]
+__all__ = ["Demonstration", "Frame", "Teacher", "TeacherConfig", "setup_scene"]

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from narrated.goals import RELATIONS
+from narrated.goals import DIRECTIONAL, RELATIONS
 
 EPISODE_STEPS = 5
 HOLD_HEIGHT = 0.20
@@ -66,7 +66,7 @@ RELATION_ASSETS: dict[str, dict[str, tuple[tuple[str, ...], tuple[str, ...]]]] =
     "in": {split: (CONTAINERS[split], SUBJECTS[split]) for split in SPLITS},
     "on": {"seen": (("book",), ("cube", "lego", "mug", "duck")), "unseen": (("board",), ("can", "teddy"))},
     **{relation: {split: (DIRECTIONAL_REFERENCES[split], SUBJECTS[split]) for split in SPLITS}
-       for relation in RELATIONS[2:]},
+       for relation in DIRECTIONAL},
 }
 #: Relation sampling weights of Table 2b's six-relation runs and the shipped policy (in, on, behind, in front of,
 #: left of, right of): the two precise tasks twice as often as each directional one (docs/policy.md says why).
@@ -229,11 +229,11 @@ def all_release_points() -> np.ndarray:
 
 def relation_axis(relation: str) -> np.ndarray:
     """The unit table direction (x, y) of a directional relation, as the default camera sees it."""
+    from narrated.sim import placement
     from narrated.sim.camera import Camera
 
     camera = Camera()
-    right, forward = camera.right[:2], camera.forward[:2]
-    return {"left of": -right, "right of": right, "behind": forward, "in front of": -forward}[relation]
+    return placement.relation_axis(relation, camera.right[:2], camera.forward[:2])
 
 
 def directional_goal_xy(relation: str, reference_xy, reference_half: float, subject_half: float) -> np.ndarray:
