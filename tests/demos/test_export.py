@@ -136,7 +136,7 @@ def test_export_is_deterministic(exported, tmp_path):
 
 
 def test_failed_export_leaves_nothing(exported, tmp_path, monkeypatch):
-    import narrated.demos.lerobot as lerobot
+    import narrated.demos.lerobot_export as lerobot
 
     source, _, _ = exported
     calls, copy = [], lerobot._copy_video_stream

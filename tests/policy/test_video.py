@@ -175,13 +175,13 @@ def test_write_video_pads_odd_sizes_and_cleans_up_on_failure(tmp_path, monkeypat
     mixed = [np.zeros((32, 48, 3), dtype=np.uint8), np.zeros((64, 96, 3), dtype=np.uint8)]
     with pytest.raises(ValueError, match="one size"):
         write_video(mixed, tmp_path / "mixed.mp4")
-    from narrated.demos import format as demo_format
+    from narrated.demos import video_io
 
     def bad_encode(*args, **kwargs):  # the encoded file decodes to the wrong frame count
-        raise demo_format.VideoError("the encoded video has 3 frames, not 4")
+        raise video_io.VideoError("the encoded video has 3 frames, not 4")
 
-    monkeypatch.setattr(demo_format, "verify_video", bad_encode)
-    with pytest.raises(demo_format.VideoError):
+    monkeypatch.setattr(video_io, "verify_video", bad_encode)
+    with pytest.raises(video_io.VideoError):
         write_video(odd, tmp_path / "failed.mp4")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["odd.mp4"]
     with pytest.raises(ValueError, match=".mp4"):

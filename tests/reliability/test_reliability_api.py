@@ -54,12 +54,12 @@ def test_keyboard_interrupt_is_one_line(cli, monkeypatch):
 
 
 def test_a_full_disk_under_ffmpeg_is_reported_as_a_full_disk(tmp_path, monkeypatch):
-    import narrated.demos.format as fmt
+    import narrated.demos.video_io as video_io
 
     usage = shutil.disk_usage(tmp_path)
     monkeypatch.setattr(shutil, "disk_usage", lambda path: usage._replace(free=0))
     with pytest.raises(OSError) as error:
-        fmt._encoder_failed(tmp_path / "v.mp4", tmp_path / "tmp.mp4", BrokenPipeError(32, "Broken pipe"))
+        video_io._encoder_failed(tmp_path / "v.mp4", tmp_path / "tmp.mp4", BrokenPipeError(32, "Broken pipe"))
     assert error.value.errno == errno.ENOSPC
 
 

@@ -62,7 +62,7 @@ def export(config: Config) -> dict[str, Any]:
         narrated.demos.lerobot.LeRobotError: `out` holds files, or the dataset cannot be represented.
         narrated.demos.format.DatasetError: `data` is not a readable dataset.
     """
-    from narrated.demos.lerobot import export_lerobot
+    from narrated.demos.lerobot_export import export_lerobot
 
     if config.format not in FORMATS:  # tyro checks the Literal; API callers may pass anything
         from narrated.errors import ConfigError

@@ -32,6 +32,7 @@ from narrated.demos.asr import DEFAULT_PROMPT
 from narrated.demos.format import Cue, DatasetError
 from narrated.demos.transcripts import DEFAULT_PAUSE
 from narrated.errors import plain_name
+from narrated.folders import check_out, staged_folder
 
 
 class IngestError(DatasetError):
@@ -132,34 +133,28 @@ def ingest(config: Config) -> dict[str, Any]:
         narrated.demos.asr.ASRError: speech recognition cannot run (no audio, no model, ...).
     """
     if Path(config.video).is_dir():  # a LeRobot v3.0 dataset folder: the tasks of its episodes are the narration
-        from narrated.demos.lerobot import ingest_lerobot
+        from narrated.demos.lerobot_ingest import ingest_lerobot
 
         return ingest_lerobot(config)
     if config.asr == (config.transcript is not None):
         raise IngestError("give either --transcript FILE or --asr (exactly one of them)")
     video, out = Path(config.video), Path(config.out)
-    _check_out(out, config.overwrite)
+    check_out(out, config.overwrite, IngestError)
     info = probe_video(video)
     detector = _build_detector(config)  # before recognition: missing weights fail fast
     dropped: list[dict[str, Any]] = []
     cues = narration_cues(config, video, info, dropped)
     vid = plain_name(config.video_id or re.sub(r"[^A-Za-z0-9_.-]+", "_", video.stem), "--video-id")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.ingest-", dir=out.parent))
-    try:
+    with staged_folder(out, config.overwrite, "ingest", IngestError) as staging:
         record = _write_dataset(staging, config, video, vid, info, cues)
         detection = None
         if detector is not None:
             from narrated.detect.video import detect_dataset
 
             detection = detect_dataset(staging, detector, k=config.k, stride=config.detect_stride)
-        from narrated.demos.format import NVDDataset
+        from narrated.demos.dataset import NVDDataset
 
         NVDDataset(staging)  # the folder must open before it takes the real name
-        _move_into_place(staging, out, config.overwrite)
-    finally:
-        if staging.exists():
-            shutil.rmtree(staging)
     demos = record["narration_segments"]
     parsed = sum(d["goal"] is not None for d in demos)
     return {
@@ -265,24 +260,6 @@ def _keep_certain_goals(config: Config, video: Path, cues: list[Cue], probabilit
     return kept
 
 
-def _check_out(out: Path, overwrite: bool) -> None:
-    if out.exists() and not out.is_dir():
-        raise IngestError(f"{out}: exists and is not a folder; choose another --out")
-    if out.is_dir() and any(out.iterdir()) and not overwrite:
-        raise IngestError(f"{out}: already holds files; choose another --out or pass --overwrite")
-
-
-def _move_into_place(staging: Path, out: Path, overwrite: bool) -> None:
-    _check_out(out, overwrite)
-    old = None
-    if out.is_dir():
-        old = out.with_name(f".{out.name}.replaced-{staging.name.rsplit('-', 1)[-1]}")
-        out.rename(old)
-    staging.rename(out)
-    if old is not None:
-        shutil.rmtree(old)
-
-
 def _write_dataset(root: Path, config: Config, video: Path, vid: str, info: VideoInfo, cues: list[Cue]) -> dict:
     from narrated.demos.format import write_info, write_json, write_table, write_vtt
 
@@ -313,7 +290,7 @@ def _write_video(source: Path, target: Path, info: VideoInfo) -> None:
         return
     import imageio_ffmpeg
 
-    from narrated.demos.format import read_video_frames, write_video
+    from narrated.demos.video_io import read_video_frames, write_video
 
     with tempfile.TemporaryDirectory() as scratch:
         audio = None

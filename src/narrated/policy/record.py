@@ -19,8 +19,6 @@ Load the result with ``MINARI_DATASETS_PATH=OUT`` and ``minari.load_dataset(DATA
 from __future__ import annotations
 
 import os
-import shutil
-import tempfile
 import warnings
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
@@ -28,6 +26,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from narrated.errors import ConfigError, NarratedError
+from narrated.folders import check_out, staged_folder
 
 
 class RecordError(NarratedError):
@@ -90,22 +89,12 @@ def record(config: Config) -> dict[str, Any]:
     config.validate()
     minari = _import_minari()
     out = Path(config.out)
-    _check_out(out, config.overwrite)
+    check_out(out, config.overwrite, RecordError)
     actor, obs_mode, env_id = _actor(config)
     config = replace(config, env_id=env_id)
     dataset_id = config.dataset_id or default_dataset_id(env_id, config.random)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.record-", dir=out.parent))
-    try:
-        with _datasets_path(staging):
-            summary = _collect(minari, config, actor, obs_mode, dataset_id)
-        _check_out(out, config.overwrite)
-        if out.exists():
-            shutil.rmtree(out)
-        staging.rename(out)
-    finally:
-        if staging.exists():
-            shutil.rmtree(staging)
+    with staged_folder(out, config.overwrite, "record", RecordError) as staging, _datasets_path(staging):
+        summary = _collect(minari, config, actor, obs_mode, dataset_id)
     return {**summary, "out": out, "dataset_id": dataset_id, "env_id": config.env_id}
 
 
@@ -240,13 +229,6 @@ def _datasets_path(path: Path):
             del os.environ["MINARI_DATASETS_PATH"]
         else:
             os.environ["MINARI_DATASETS_PATH"] = before
-
-
-def _check_out(out: Path, overwrite: bool) -> None:
-    if out.exists() and not out.is_dir():
-        raise RecordError(f"{out}: exists and is not a folder; choose another --out")
-    if out.is_dir() and any(out.iterdir()) and not overwrite:
-        raise RecordError(f"{out}: already holds files; choose another --out or pass --overwrite")
 
 
 def _import_minari():

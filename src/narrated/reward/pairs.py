@@ -86,7 +86,7 @@ def demonstration_examples(dataset_path: str | Path, k: int = 3, matcher=None, v
     Returns:
         `DemonstrationExamples`.
     """
-    from narrated.demos.format import NVDDataset
+    from narrated.demos.dataset import NVDDataset
     from narrated.demos.segment import segment
     from narrated.detect import detections_from_boxes, match_goal, matcher_for_dataset
     from narrated.language import ParseError, parse_goal
