@@ -23,3 +23,55 @@ def test_every_command_has_help(capsys):
 def test_two_word_commands():
     assert _normalise_argv(["benchmark", "rewards", "--seeds", "1"]) == ["benchmark-rewards", "--seeds", "1"]
     assert _normalise_argv(["generate", "--out", "x"]) == ["generate", "--out", "x"]
+
+
+def test_help_imports_no_heavy_module():
+    """The parser is built from the config layer alone: torch and PyBullet load only when a command runs."""
+    import subprocess
+    import sys
+
+    script = (
+        "import sys\n"
+        "from narrated.cli import COMMANDS, main\n"
+        "for argv in (['--help'], *([name, '--help'] for name in COMMANDS)):\n"
+        "    try:\n"
+        "        main(argv)\n"
+        "    except SystemExit as exit:\n"
+        "        assert exit.code == 0, (argv, exit.code)\n"
+        "print(sorted(m for m in ('torch', 'pybullet', 'stable_baselines3') if m in sys.modules))\n"
+    )
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
+    assert result.stdout.strip().splitlines()[-1] == "[]"
+
+
+def test_each_command_module_re_exports_its_config():
+    import importlib
+
+    for name, command in COMMANDS.items():
+        module = importlib.import_module(command.run.split(":")[0])
+        assert module.Config is importlib.import_module(command.config).Config, name
+        assert callable(command.function()), name
+
+
+def test_shared_training_flags_stay_flat():
+    from narrated.cli import _parse
+
+    config, name = _parse(["finetune", "--epochs", "2", "--lr", "0.01", "--batch-size", "8", "--embed-dim", "8",
+                           "--no-relative", "--init", "None"], "finetune")
+    assert name == "finetune"
+    assert (config.train.epochs, config.train.lr, config.train.batch_size) == (2, 0.01, 8)
+    assert (config.model.embed_dim, config.model.relative) == (8, False)
+    assert config.learning_rate() == 0.01
+    default, _ = _parse(["finetune"], "finetune")
+    assert default.train.epochs == 15 and default.learning_rate() == 5e-3  # from the pretrained --init
+    pretrain, _ = _parse(["pretrain", "--margin", "0.5"], "pretrain")
+    assert pretrain.train.epochs == 30 and pretrain.learning_rate() == 3e-3 and pretrain.train.margin == 0.5
+
+
+def test_a_bad_choice_is_one_line_naming_the_choices(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["finetune", "--mined-scope", "everywhere"])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert err == ("narrated finetune: error: --mined-scope must be one of pair, reference, any; got 'everywhere'; "
+                   "see narrated finetune --help")

@@ -1,9 +1,10 @@
-"""The `narrated` command line. Thin: each command is a frozen config dataclass in its stage's module,
-parsed by tyro (so `--help` is the documentation), then handed to that module's `run(config)`.
+"""The `narrated` command line. Thin: each command is a frozen config dataclass, parsed by tyro (so `--help`
+is the documentation), then handed to one function of its stage, ``run(config)``.
 
-A stage adds its command by adding one line to `COMMANDS`: ``"name": "module.path"``; the module
-defines ``Config`` (a frozen dataclass with a docstring on each field) and ``run(config)``. Config
-modules must import cheaply: heavy imports (torch, pybullet) belong inside functions.
+A stage adds its command with one line in `COMMANDS`: ``"name": Command("config.module", "module:function")``.
+The config module (`narrated.config`) defines ``Config`` and imports nothing heavy, so building the parser
+(``narrated --help``) never imports torch or PyBullet; the stage's module, with its heavy dependencies at the
+top, is imported only when its command runs.
 """
 
 from __future__ import annotations
@@ -16,31 +17,51 @@ import os
 import re
 import sys
 import traceback
+from collections.abc import Callable
+from typing import NamedTuple
 
-COMMANDS: dict[str, str] = {
-    "generate": "narrated.demos.generate",
-    "train-policy": "narrated.policy.train",
-    "benchmark-policies": "narrated.policy.benchmark",
-    "instruct": "narrated.policy.instruct",
-    "pretrain": "narrated.reward.pretrain",
-    "finetune": "narrated.reward.finetune",
-    "benchmark-rewards": "narrated.reward.benchmark",
-    "plot": "narrated.reward.plot",
-    "ingest": "narrated.demos.ingest",
-    "export": "narrated.demos.export",
-    "record": "narrated.policy.record",
-    "detect": "narrated.detect.command",
-    "reproduce": "narrated.report.reproduce",
+
+class Command(NamedTuple):
+    """A command: the module of its ``Config`` and the ``"module:function"`` that runs it."""
+
+    config: str
+    run: str
+
+    def function(self) -> Callable:
+        """The function that runs the command (its module imported now)."""
+        module, name = self.run.split(":")
+        return getattr(importlib.import_module(module), name)
+
+
+COMMANDS: dict[str, Command] = {
+    "generate": Command("narrated.config.generate", "narrated.demos.generate:run"),
+    "train-policy": Command("narrated.config.train_policy", "narrated.policy.train:run"),
+    "benchmark-policies": Command("narrated.policy.benchmark", "narrated.policy.benchmark:run"),
+    "instruct": Command("narrated.config.instruct", "narrated.policy.instruct:run"),
+    "pretrain": Command("narrated.config.pretrain", "narrated.reward.pretrain:run"),
+    "finetune": Command("narrated.config.finetune", "narrated.reward.finetune:run"),
+    "benchmark-rewards": Command("narrated.config.benchmark_rewards", "narrated.reward.benchmark:run"),
+    "plot": Command("narrated.config.plot", "narrated.reward.plot:run"),
+    "ingest": Command("narrated.config.ingest", "narrated.demos.ingest:run"),
+    "export": Command("narrated.config.export", "narrated.demos.export:run"),
+    "record": Command("narrated.config.record", "narrated.policy.record:run"),
+    "detect": Command("narrated.config.detect", "narrated.detect.command:run"),
+    "reproduce": Command("narrated.report.reproduce", "narrated.report.reproduce:run"),
 }
 
 # Two-word commands, so that `narrated benchmark rewards` reads naturally.
 _GROUPS = {"benchmark"}
 
 
+# Short flags that stand for a choice: `narrated reproduce --quick` is `--budget quick`.
+_FLAG_ALIASES = {"reproduce": {"--quick": ("--budget", "quick"), "--full": ("--budget", "full")}}
+
+
 def _normalise_argv(argv: list[str]) -> list[str]:
     if len(argv) >= 2 and argv[0] in _GROUPS and not argv[1].startswith("-"):
-        return [f"{argv[0]}-{argv[1]}", *argv[2:]]
-    return argv
+        argv = [f"{argv[0]}-{argv[1]}", *argv[2:]]
+    aliases = _FLAG_ALIASES.get(argv[0], {}) if argv else {}
+    return [part for arg in argv for part in aliases.get(arg, (arg,))]
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -59,9 +80,9 @@ def main(argv: list[str] | None = None) -> None:
     argv = [a for a in argv if a != "--debug"]
     command = argv[0] if argv and argv[0] in COMMANDS else None
     try:
-        config, module = _parse(argv, command)
+        config, name = _parse(argv, command)
         _prepare(config)
-        module.run(config)
+        COMMANDS[name].function()(config)
     except SystemExit as error:
         raise _exit_from(error, command) from None
     except BrokenPipeError:  # our stdout was closed (`narrated ... | head`): stop quietly, as Unix tools do
@@ -79,17 +100,17 @@ def main(argv: list[str] | None = None) -> None:
 
 
 def _parse(argv: list[str], command: str | None):
-    """The command's config and module; tyro's multi-line usage errors become one line."""
+    """The command's config and name; tyro's multi-line usage errors become one line."""
     import tyro
 
     from narrated.errors import deferred_validation
 
-    modules = {name: importlib.import_module(path) for name, path in COMMANDS.items()}
+    configs = {name: importlib.import_module(entry.config).Config for name, entry in COMMANDS.items()}
     captured = io.StringIO()
     try:
         with contextlib.redirect_stderr(captured), deferred_validation():
             config = tyro.extras.subcommand_cli_from_dict(
-                {name: module.Config for name, module in modules.items()},
+                configs,
                 args=argv,
                 prog="narrated",
                 description="Reward learning from narrated demonstrations.",
@@ -99,9 +120,9 @@ def _parse(argv: list[str], command: str | None):
             sys.stderr.write(captured.getvalue())
             raise
         raise SystemExit(_line(command, _usage_message(captured.getvalue(), command))) from None
-    for module in modules.values():
-        if type(config) is module.Config:
-            return config, module
+    for name, config_class in configs.items():
+        if type(config) is config_class:
+            return config, name
     raise AssertionError(f"no command takes a {type(config).__name__}")
 
 
@@ -136,10 +157,21 @@ def _usage_message(box: str, command: str | None) -> str:
         parts = parts[1:]
     message = parts[0] if parts else "invalid command line"
     message = message.replace("Unrecognized options:", "unrecognised option(s):")
+    message = _CHOICE.sub(_choice_message, message)
     where = f"narrated {command} --help" if command else "narrated --help"
     if command is None and argv_hint(message):
         message = f"{message}; commands are {', '.join(COMMANDS)}"
     return f"{message}; see {where}"
+
+
+# tyro's refusal of a `Literal` option's value, said as `narrated.errors.one_of` says it.
+_CHOICE = re.compile(r"invalid choice '(?P<value>[^']*)' for argument '(?P<flag>--[\w.-]+)'\. "
+                     r"Expected one of \((?P<choices>[^)]*)\)\.")
+
+
+def _choice_message(match: re.Match) -> str:
+    choices = ", ".join(re.findall(r"'([^']*)'", match["choices"]))
+    return f"{match['flag']} must be one of {choices}; got {match['value']!r}"
 
 
 def argv_hint(message: str) -> bool:

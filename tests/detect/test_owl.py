@@ -123,7 +123,8 @@ def test_ingest_with_detector_fills_the_frames_the_reward_needs(ingested):
 def test_finetune_on_an_ingested_video(ingested, tmp_path):
     from narrated.reward.finetune import Config, finetune
 
-    config = Config(data=ingested, out=tmp_path / "ck", init=None, epochs=2, progress=False, runs=tmp_path / "runs")
+    config = Config(data=ingested, out=tmp_path / "ck", init=None, train=replace(Config.train, epochs=2),
+                    progress=False, runs=tmp_path / "runs")
     _, _, demos, history = finetune(config)
     assert demos.segments > 0 and len(demos.positives) > 0 and len(history) == 2
     assert (tmp_path / "ck" / "model.safetensors").is_file()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -31,6 +32,6 @@ def tiny_checkpoint(tmp_path_factory, static_set) -> Path:
     from narrated.reward.pretrain import Config, pretrain
 
     out = tmp_path_factory.mktemp("ckpt") / "pretrained"
-    pretrain(Config(out=out, epochs=2, runs=None, progress=False), static=static_set)
+    pretrain(Config(out=out, train=replace(Config.train, epochs=2), runs=None, progress=False), static=static_set)
     static_set.save(out / "static.npz")
     return out

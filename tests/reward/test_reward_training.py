@@ -30,8 +30,8 @@ def test_training_beats_chance_on_an_easy_synthetic_set(tmp_path):
     from narrated.reward.detector import RewardDetector
     from narrated.reward.pretrain import Config, pretrain
 
-    model, vocab, _, history = pretrain(Config(out=tmp_path / "m", epochs=12, runs=None, progress=False),
-                                        static=_synthetic_left_right(400, 0))
+    config = Config(out=tmp_path / "m", train=replace(Config.train, epochs=12), runs=None, progress=False)
+    model, vocab, _, history = pretrain(config, static=_synthetic_left_right(400, 0))
     assert history[-1]["hinge"] < history[0]["hinge"]
     test = _synthetic_left_right(100, 1)
     flipped = replace(test, sentences=[f"the duck is {INVERSE_RELATION[r]} the box" for r in test.relations])
@@ -69,9 +69,9 @@ def test_pretraining_is_deterministic_and_resumes(tmp_path, static_set):
     from narrated.reward.checkpoint import load_checkpoint
     from narrated.reward.pretrain import Config, pretrain
 
-    config = Config(out=tmp_path / "a", epochs=3, runs=None, progress=False)
+    config = Config(out=tmp_path / "a", train=replace(Config.train, epochs=3), runs=None, progress=False)
     pretrain(config, static=static_set)
-    pretrain(replace(config, out=tmp_path / "b", epochs=1), static=static_set)
+    pretrain(replace(config, out=tmp_path / "b", train=replace(config.train, epochs=1)), static=static_set)
     pretrain(replace(config, out=tmp_path / "b", resume=True), static=static_set)
     straight, _, _ = load_checkpoint(tmp_path / "a")
     resumed, _, record = load_checkpoint(tmp_path / "b")
@@ -97,7 +97,7 @@ def test_finetune_variants_lower_the_loss(tmp_path, nvd_dataset, tiny_checkpoint
     from narrated.reward.finetune import Config, finetune
 
     config = Config(data=nvd_dataset, out=tmp_path / "f", init=tiny_checkpoint if init else None,
-                    negatives=negatives, epochs=6, runs=None, progress=False)
+                    negatives=negatives, train=replace(Config.train, epochs=6), runs=None, progress=False)
     _, _, _, history = finetune(config)
     assert history[-1]["hinge"] < history[0]["hinge"]
     assert (tmp_path / "f" / "model.safetensors").is_file()
@@ -145,7 +145,8 @@ def test_finetuning_from_a_checkpoint_is_deterministic(tmp_path, nvd_dataset, ti
     from narrated.reward.checkpoint import load_checkpoint
     from narrated.reward.finetune import Config, finetune
 
-    config = Config(data=nvd_dataset, init=tiny_checkpoint, epochs=2, runs=None, progress=False)
+    config = Config(data=nvd_dataset, init=tiny_checkpoint, train=replace(Config.train, epochs=2), runs=None,
+                    progress=False)
     torch.manual_seed(123)  # the global RNG state must not matter
     finetune(replace(config, out=tmp_path / "a"))
     torch.manual_seed(456)

@@ -21,13 +21,12 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+from narrated.config.ingest import DEFAULT_PAUSE
 from narrated.demos.format import Cue, DatasetError, format_timestamp, read_vtt
 
 #: Suffixes `read_transcript` understands.
 TRANSCRIPT_SUFFIXES = (".vtt", ".srt", ".json")
 
-#: Default silence (seconds) between two words that ends an utterance.
-DEFAULT_PAUSE = 0.6
 
 _SENTENCE_END = re.compile(r"[.!?][\"')\]]*$")
 _TAG = re.compile(r"<[^>]*>")

@@ -8,32 +8,7 @@ needs (first/last `k` of each demonstration and every `stride`-th frame inside i
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from pathlib import Path
-
-from narrated.detect.owl import DEFAULT_THRESHOLD
-from narrated.detect.video import DEFAULT_STRIDE
-
-
-@dataclass(frozen=True)
-class Config:
-    """Detect the narrated objects in the frames of an ingested video dataset."""
-
-    data: Path
-    """The dataset folder written by `narrated ingest`."""
-    detector: str = "owlv2"
-    """"owlv2" (google/owlv2-base-patch16-ensemble from the Hugging Face cache or hub) or "owlv2:MODEL",
-    MODEL a hub id or a local folder (huggingface-cli download MODEL --local-dir DIR)."""
-    detector_threshold: float = DEFAULT_THRESHOLD
-    """Detections scoring below this are dropped; a frame whose subject or object has none is not used."""
-    stride: int = DEFAULT_STRIDE
-    """Also detect every this-many-th frame of each demonstration (for `narrated plot`); 1: all frames."""
-    k: int = 3
-    """First/last frames per demonstration to detect (use the same --k for `narrated finetune`)."""
-    batch_size: int = 8
-    """Frames per detector forward pass."""
-    device: str = "cpu"
-    """Torch device of the detector ("cuda" on a GPU machine)."""
+from narrated.config.detect import Config
 
 
 def run(config: Config) -> None:

@@ -24,15 +24,13 @@ from typing import Any
 
 import numpy as np
 
+from narrated.config.detect import DEFAULT_THRESHOLD
 from narrated.demos.format import DatasetError
 from narrated.detect.base import Detection
 
 #: The OWLv2 checkpoint used when ``--detector owlv2`` names no model (about 155 M parameters, 620 MB).
 DEFAULT_OWLV2 = "google/owlv2-base-patch16-ensemble"
 
-#: Detection score below which OWLv2 detections are dropped (its scores are uncalibrated and low:
-#: the authors' demo uses 0.1).
-DEFAULT_THRESHOLD = 0.1
 
 _WEIGHT_FILES = ("model.safetensors", "model.safetensors.index.json", "pytorch_model.bin")
 

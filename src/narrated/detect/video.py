@@ -19,12 +19,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from narrated.config.detect import DEFAULT_STRIDE
 from narrated.detect.base import Detection
 from narrated.detect.matching import PhraseMatcher, match_goal
 from narrated.detect.owl import DetectorError
-
-#: Default spacing of the extra frames detected inside each demonstration.
-DEFAULT_STRIDE = 5
 
 
 def detected_box_type():

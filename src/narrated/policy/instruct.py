@@ -7,40 +7,12 @@ reward detector said, and optionally writes a video of the rollout.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
-import tyro
-
-from narrated.errors import NarratedError
-
-
-class InstructionError(NarratedError, ValueError):
-    """An instruction or policy this command cannot use (unknown object, unsupported relation, bad checkpoint)."""
-
+from narrated.config.instruct import Config, InstructionError
 
 #: The multi-relation R_d policy shipped in the package (`narrated train-policy --task relations --reward learned`).
 DEFAULT_POLICY = Path(__file__).parent / "default"
-
-
-@dataclass(frozen=True)
-class Config:
-    """Instruct a trained pick-and-place policy with a sentence."""
-
-    sentence: tyro.conf.Positional[str]
-    """The instruction, e.g. "put the lego inside the blue bowl" or "place the duck to the left of the book"."""
-    policy: Path | None = None
-    """A policy folder written by `narrated train-policy`; None: the six-relation policy shipped in the package."""
-    video: Path | None = None
-    """Write an mp4 of the rollout here."""
-    seed: int = 0
-    """Layout seed (where the reference stands and its yaw); test-range seeds."""
-    detector: bool = True
-    """Also ask the reward detector whether the goal was achieved."""
-
-    def __post_init__(self) -> None:
-        if self.video is not None and Path(self.video).suffix.lower() != ".mp4":
-            raise InstructionError(f"--video {self.video}: videos are written as mp4; give a path ending in .mp4")
 
 
 def _supported(relation: str) -> tuple[set[str], set[str]]:
@@ -99,8 +71,9 @@ def task_from_sentence(sentence: str, relations: tuple[str, ...] | None = None):
 def load(path: Path | None):
     """The policy at `path` (the shipped default if None), or an `InstructionError` that says how to get one."""
     from narrated.policy.checkpoint import load_policy
+    from narrated.storage import fetch
 
-    path = DEFAULT_POLICY if path is None else Path(path)
+    path = DEFAULT_POLICY if path is None else fetch(path, what="--policy")
     if not (path / "config.json").exists():
         if path == DEFAULT_POLICY:
             raise InstructionError(f"the shipped policy is missing from {path}; reinstall narrated or pass --policy "

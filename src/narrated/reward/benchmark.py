@@ -12,61 +12,12 @@ the figures (`narrated.reward.figures`) into `--out`; datasets are cached under 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 
-from narrated.errors import check_fields, validate_on_init
+from narrated.config.benchmark_rewards import Config
 
 ROWS = ("Pretrained", "RandomNeg", "HardNeg", "HardNeg-scratch", "Rule (2D boxes)")
-
-
-@dataclass(frozen=True)
-class Config:
-    """Measure reward-detector accuracy as in the paper's Table 1."""
-
-    out: Path = Path("results/rewards")
-    """Folder for table.csv, bias_sweep.csv, table1.png, figures and per-seed checkpoints."""
-    cache: Path = Path("data/cache")
-    """Folder where generated demonstration datasets and rendered image sets are kept between runs."""
-    seeds: int = 3
-    """Independent repetitions (static set, videos, initialisation and benchmark images all change)."""
-    videos: int = 14
-    """Demonstration videos to fine-tune on (the paper: 14)."""
-    images: int = 2000
-    """Static pretraining images."""
-    bias: float = 0.8
-    """Strength of the static set's biases for the main table."""
-    sweep: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0)
-    """Bias strengths for the pretrained-accuracy sweep (empty: no sweep)."""
-    sweep_seeds: int = 1
-    """Seeds of the bias sweep."""
-    per_relation: int = 100
-    """Benchmark images per relation (half positive)."""
-    pretrain_epochs: int = 30
-    """Pretraining epochs."""
-    finetune_epochs: int = 15
-    """Fine-tuning epochs."""
-    figures: bool = True
-    """Also draw the retrieval, attention and score-over-time figures (seed 0)."""
-    progress: bool = True
-    """Show progress bars."""
-    workers: int = 1
-    """Seeds run at once (processes, or Ray tasks in flight); 1 runs them here, one after another."""
-    executor: str = "local"
-    """Where the seeds run: "local" (processes) or "ray" (one Ray task per seed; --out and --cache must then
-    be on storage every node sees, e.g. a shared file system)."""
-    ray_address: str | None = None
-    """With --executor ray: "auto", "ray://host:10001", or None for a local Ray."""
-
-    def __post_init__(self) -> None:
-        validate_on_init(self)
-
-    def validate(self) -> None:
-        """Raise `narrated.errors.ConfigError` for a setting out of range or inconsistent with another."""
-        check_fields(self)
-        from narrated.executors import check_executor
-
-        check_executor(self.executor, self.ray_address)
 
 
 def cached_examples(path: Path, build):
@@ -110,13 +61,15 @@ def run_seed(config: Config, seed: int) -> dict:
                               lambda: build_static_set(config.images, seed, BiasModel.from_strength(config.bias),
                                                        progress=config.progress))
     pre = PretrainConfig(out=folder / "pretrained", images=config.images, bias=config.bias, seed=seed,
-                         epochs=config.pretrain_epochs, runs=None, progress=config.progress)
+                         train=replace(PretrainConfig.train, epochs=config.pretrain_epochs), runs=None,
+                         progress=config.progress)
     pretrain(pre, static=static)
     static.save(pre.out / "static.npz")
     data = demonstration_dataset(cache, config.videos, seed, config.progress)
     demos = demonstration_examples(data, videos=config.videos)
-    base = FinetuneConfig(data=data, init=pre.out, videos=config.videos, seed=seed, epochs=config.finetune_epochs,
-                          runs=None, progress=config.progress)
+    base = FinetuneConfig(data=data, init=pre.out, videos=config.videos, seed=seed,
+                          train=replace(FinetuneConfig.train, epochs=config.finetune_epochs), runs=None,
+                          progress=config.progress)
     variants = {
         "RandomNeg": replace(base, out=folder / "randomneg", negatives="random"),
         "HardNeg": replace(base, out=folder / "hardneg"),
@@ -171,8 +124,9 @@ def bias_sweep(config: Config) -> list[dict]:
                                       lambda s=strength, seed=seed: build_static_set(
                                           config.images, seed, BiasModel.from_strength(s), progress=config.progress))
             out = Path(config.out) / "bias_sweep" / f"bias{strength}_seed{seed}"
-            pretrain(PretrainConfig(out=out, bias=strength, seed=seed, epochs=config.pretrain_epochs, runs=None,
-                                    progress=config.progress), static=static)
+            pretrain(PretrainConfig(out=out, bias=strength, seed=seed, runs=None, progress=config.progress,
+                                    train=replace(PretrainConfig.train, epochs=config.pretrain_epochs)),
+                     static=static)
             scores, thresholds = RewardDetector.load(out).score_examples(bench)
             rows.append({"bias": strength, "seed": seed, **accuracy_by_relation(scores > thresholds, bench)})
     return rows

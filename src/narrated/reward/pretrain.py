@@ -7,63 +7,32 @@ real Visual Genome folder instead (`narrated.reward.visual_genome`).
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+import time
+from dataclasses import replace
 from pathlib import Path
 
-from narrated.errors import check_fields, validate_on_init
+import torch
+from rich.console import Console
 
+from narrated.config.pretrain import Config
+from narrated.config.relation_training import flat_record
+from narrated.language.relations import SUPPORTED_PHRASES
+from narrated.language.tokenize import tokenize
+from narrated.reward.checkpoint import load_checkpoint, save_checkpoint
+from narrated.reward.model import ModelConfig, RelationModule
+from narrated.reward.pairs import random_negative_sampler
+from narrated.reward.static import BiasModel, build_static_set
+from narrated.reward.train import TrainSettings, save_trainer_state, train
+from narrated.reward.visual_genome import load_visual_genome
+from narrated.reward.vocab import Vocabulary
+from narrated.sim.assets import COLORS, catalogue
+from narrated.storage import fetch, staged
 
-@dataclass(frozen=True)
-class Config:
-    """Pretrain the relation module on static images."""
-
-    out: Path = Path("checkpoints/pretrained")
-    """Checkpoint folder to write (model.safetensors, config.json, vocab.json, static.npz)."""
-    images: int = 2000
-    """Static images to render (one caption each)."""
-    bias: float = 0.8
-    """Strength in [0, 1] of the static set's photographic biases (0: a clean set)."""
-    visual_genome: Path | None = None
-    """A Visual Genome folder (relationships.json + image_data.json) to use instead of rendered images."""
-    seed: int = 0
-    """Seed of the static set, initialisation and training."""
-    epochs: int = 30
-    """Passes over the static set."""
-    batch_size: int = 64
-    """Pairs per optimisation step."""
-    lr: float = 3e-3
-    """Adam learning rate."""
-    margin: float = 1.0
-    """Hinge margin between a caption's image and a random other image."""
-    embed_dim: int = 32
-    """Word embedding size."""
-    hidden: int = 32
-    """BiLSTM hidden size per direction."""
-    with_size: bool = True
-    """Spatial features include box width and height."""
-    relative: bool = True
-    """Pairwise box features in the scorer (`narrated.reward.model.relative_features`)."""
-    resume: bool = False
-    """Continue an interrupted run from the trainer state saved in `out`."""
-    runs: Path = Path("runs")
-    """Folder of TensorBoard logs (runs/pretrain__<name>__<seed>__<time>/)."""
-    progress: bool = True
-    """Show progress bars."""
-
-    def __post_init__(self) -> None:
-        validate_on_init(self)
-
-    def validate(self) -> None:
-        """Raise `narrated.errors.ConfigError` for a setting out of range or inconsistent with another."""
-        check_fields(self)
+__all__ = ["Config", "epoch_checkpointer", "extra_words", "pretrain", "run", "run_folder", "static_examples"]
 
 
 def extra_words() -> list[str]:
     """Words every vocabulary knows: catalogue names and synonyms, colours, relation phrases."""
-    from narrated.language.relations import SUPPORTED_PHRASES
-    from narrated.language.tokenize import tokenize
-    from narrated.sim.assets import COLORS, catalogue
-
     words = {w for spec in catalogue() for name in spec.names for w in tokenize(name)}
     words |= set(COLORS) | {w for phrase in SUPPORTED_PHRASES for w in tokenize(phrase)}
     return sorted(words)
@@ -71,11 +40,7 @@ def extra_words() -> list[str]:
 
 def static_examples(config: Config):
     """The static set the config asks for (rendered, or read from Visual Genome)."""
-    from narrated.reward.static import BiasModel, build_static_set
-
     if config.visual_genome is not None:
-        from narrated.reward.visual_genome import load_visual_genome
-
         return load_visual_genome(config.visual_genome)
     return build_static_set(config.images, config.seed, BiasModel.from_strength(config.bias),
                             progress=config.progress)
@@ -83,47 +48,38 @@ def static_examples(config: Config):
 
 def pretrain(config: Config, static=None):
     """Train a fresh relation module on a static set; returns (model, vocab, static set, history)."""
-    import torch
-
-    from narrated.reward.model import ModelConfig, RelationModule
-    from narrated.reward.pairs import random_negative_sampler
-    from narrated.reward.train import TrainSettings, train
-    from narrated.reward.vocab import Vocabulary
-
     static = static if static is not None else static_examples(config)
     if len(static) < 2:
         raise ValueError("pretraining needs at least two static images")
     vocab = Vocabulary.build(static.sentences, extra=extra_words())
     torch.manual_seed(config.seed)
-    model = RelationModule(ModelConfig(len(vocab), config.embed_dim, config.hidden, with_size=config.with_size,
-                                         relative=config.relative))
+    shape = config.model
+    model = RelationModule(ModelConfig(len(vocab), shape.embed_dim, shape.hidden, with_size=shape.with_size,
+                                       relative=shape.relative, containment=shape.containment))
     resume = config.out if config.resume else None
     if resume is not None and (config.out / "config.json").is_file():
-        from narrated.reward.checkpoint import load_checkpoint
-
         model, vocab, _ = load_checkpoint(config.out)
-    settings = TrainSettings(config.epochs, config.batch_size, config.lr, config.margin, seed=config.seed)
-    sampler = random_negative_sampler(static, static, config.with_size)
-    history = train(model, vocab, sampler, settings, run_dir=_run_dir(config.runs, "pretrain", config.out, config.seed),
-                    resume_from=resume, progress=config.progress,
-                    on_epoch=_checkpointer(config.out, model, vocab, "pretrain", asdict(config)))
+    training = config.train
+    settings = TrainSettings(training.epochs, training.batch_size, config.learning_rate(), training.margin,
+                             seed=config.seed)
+    sampler = random_negative_sampler(static, static, shape.with_size)
+    logs = run_folder(config.runs, "pretrain", config.out, config.seed)
+    history = train(model, vocab, sampler, settings, run_dir=logs, resume_from=resume, progress=config.progress,
+                    on_epoch=epoch_checkpointer(config.out, model, vocab, "pretrain", flat_record(config)))
     return model, vocab, static, history
 
 
-def _run_dir(runs: Path | None, command: str, out: Path, seed: int) -> Path | None:
-    import time
-
+def run_folder(runs: Path | None, command: str, out: Path, seed: int) -> Path | None:
+    """The TensorBoard log folder of a run, ``runs/<command>__<out's name>__<seed>__<time>`` (None: no logs)."""
     if runs is None:
         return None
     return Path(runs) / f"{command}__{Path(out).name}__{seed}__{int(time.time())}"
 
 
-def _checkpointer(out: Path, model, vocab, command: str, config: dict):
-    """Save the checkpoint and the trainer state after every epoch (so `--resume` continues)."""
-    from narrated.reward.checkpoint import save_checkpoint
-    from narrated.reward.train import save_trainer_state
-
-    record = {"command": command, "config": {k: str(v) if isinstance(v, Path) else v for k, v in config.items()}}
+def epoch_checkpointer(out: Path, model, vocab, command: str, config: dict):
+    """An ``on_epoch`` callback of `narrated.reward.train.train` that saves the checkpoint and the trainer
+    state after every epoch (so `--resume` continues); `config` is the JSON-able record of the run."""
+    record = {"command": command, "config": config}
 
     def save(epoch: int, state: dict) -> None:
         model.eval()
@@ -138,9 +94,13 @@ def _checkpointer(out: Path, model, vocab, command: str, config: dict):
 
 
 def run(config: Config) -> None:
-    """Pretrain, save the checkpoint (and the static set as static.npz), print a summary."""
-    from rich.console import Console
+    """Pretrain, save the checkpoint (and the static set as static.npz), print a summary; store URLs are
+    read and written through local copies."""
+    with staged(config.out) as out:
+        _run(replace(config, visual_genome=fetch(config.visual_genome, what="--visual-genome"), out=out))
 
+
+def _run(config: Config) -> None:
     model, vocab, static, history = pretrain(config)
     static.save(config.out / "static.npz")
     last = history[-1] if history else {}

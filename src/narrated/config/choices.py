@@ -1,0 +1,28 @@
+"""The choice types of the commands' options: `Literal`s, so tyro refuses another value with the choices
+listed and the type checker sees typos. ``narrated.errors.check_fields`` checks the same fields for API
+callers (a dataclass does not check its types at runtime)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+#: Which assets: those trained on, or those held out.
+Split = Literal["seen", "unseen"]
+#: What a policy observes: the object-factorized state, or the 72x72 image.
+ObsMode = Literal["object", "rgb"]
+#: The policy's reward: R_gt (the ground-truth rule) or R_d (the learned reward detector).
+RewardKind = Literal["oracle", "learned"]
+#: Where work runs: a local process pool, or Ray tasks.
+Executor = Literal["local", "ray"]
+#: The policy's task: the paper's "in", or all six relations.
+Task = Literal["in", "relations"]
+#: How a multi-relation policy is told the relation.
+GoalEncoding = Literal["onehot", "embedding"]
+#: Fine-tuning negatives: a demonstration's first frames (HardNeg) or random static images (RandomNeg).
+Negatives = Literal["hard", "random"]
+#: Where narrated and mined negatives come from: the same two objects, the same kind of reference, or any.
+NegativeScope = Literal["pair", "reference", "any"]
+#: The relation module's scorer.
+Scorer = Literal["bilinear", "mlp"]
+#: The utterance parser's backend.
+ParserBackend = Literal["rule", "spacy", "auto"]

@@ -1,0 +1,35 @@
+"""The config of `narrated instruct` (`narrated.policy.instruct`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import tyro
+
+from narrated.errors import NarratedError
+
+
+class InstructionError(NarratedError, ValueError):
+    """An instruction or policy this command cannot use (unknown object, unsupported relation, bad checkpoint)."""
+
+
+@dataclass(frozen=True)
+class Config:
+    """Instruct a trained pick-and-place policy with a sentence."""
+
+    sentence: tyro.conf.Positional[str]
+    """The instruction, e.g. "put the lego inside the blue bowl" or "place the duck to the left of the book"."""
+    policy: str | Path | None = None
+    """A policy folder written by `narrated train-policy` (or its store URL); None: the six-relation policy shipped
+    in the package."""
+    video: Path | None = None
+    """Write an mp4 of the rollout here."""
+    seed: int = 0
+    """Layout seed (where the reference stands and its yaw); test-range seeds."""
+    detector: bool = True
+    """Also ask the reward detector whether the goal was achieved."""
+
+    def __post_init__(self) -> None:
+        if self.video is not None and Path(self.video).suffix.lower() != ".mp4":
+            raise InstructionError(f"--video {self.video}: videos are written as mp4; give a path ending in .mp4")
