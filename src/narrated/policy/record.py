@@ -21,50 +21,17 @@ from __future__ import annotations
 import os
 import warnings
 from contextlib import contextmanager
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
+from narrated.config.record import Config
 from narrated.errors import ConfigError, NarratedError
 from narrated.folders import check_out, staged_folder
 
 
 class RecordError(NarratedError):
     """Rollouts cannot be recorded as asked; the message says what to change."""
-
-
-@dataclass(frozen=True)
-class Config:
-    """Record policy rollouts of a narrated env as a Minari dataset (minari.load_dataset opens it)."""
-
-    out: Path
-    """The Minari datasets folder to write (MINARI_DATASETS_PATH for loading); must not exist or be empty."""
-    episodes: int = 10
-    """How many rollouts to record."""
-    policy: Path | None = None
-    """A policy checkpoint folder (`narrated train-policy`); give this or --random."""
-    random: bool = False
-    """Take seeded uniformly random actions instead of a policy's."""
-    env_id: str | None = None
-    """The Gymnasium env id (any registered narrated/ env); None: the policy's task's env
-    (narrated/PlaceRelation-v0 for a --task relations policy), narrated/PlaceObject-v0 with --random."""
-    obs: Literal["object", "rgb"] | None = None
-    """Observation mode; None: the policy's (object with --random)."""
-    split: Literal["seen", "unseen"] = "seen"
-    """Which objects the episodes use."""
-    reward: Literal["oracle", "learned"] = "oracle"
-    """The env's reward: R_gt (oracle) or the reward detector (learned)."""
-    seed: int = 0
-    """Episode k is reset with seed TEST_SEED_START + seed + k (and random actions use this seed)."""
-    dataset_id: str | None = None
-    """Minari dataset id, namespace/name-vN; None: narrated/<env name>-<policy|random>-v0."""
-    overwrite: bool = False
-    """Replace --out if it already holds files (only once the new dataset is complete)."""
-
-    def validate(self) -> None:
-        """Cross-field checks (the CLI calls this before work starts)."""
-        if (self.policy is None) == (not self.random):
-            raise ConfigError("give either --policy PATH or --random (exactly one of them)")
 
 
 def run(config: Config) -> None:
