@@ -23,7 +23,7 @@ def raw_render_fps(image_size: int, frames: int = 300) -> float:
     from narrated.sim import TabletopScene
     from narrated.sim.teacher import TeacherConfig, setup_scene
 
-    with TabletopScene(image_size=(image_size, image_size), seed=0) as scene:
+    with TabletopScene(image_size=(image_size, image_size)) as scene:
         setup_scene(scene, TeacherConfig(), np.random.default_rng(0))
         scene.render()
         start = time.perf_counter()
@@ -38,7 +38,7 @@ def arm_costs(image_size: int, frames: int = 100) -> dict[str, float]:
     from narrated.sim.scene import ARM_JOINTS, DOWN, END_EFFECTOR_LINK, GRIPPER_LENGTH
     from narrated.sim.teacher import TeacherConfig, setup_scene
 
-    with TabletopScene(image_size=(image_size, image_size), seed=0) as scene:
+    with TabletopScene(image_size=(image_size, image_size)) as scene:
         setup_scene(scene, TeacherConfig(), np.random.default_rng(0))
         p, cid = scene._p, scene.client
         path = [np.array([0.1 * np.cos(t), 0.15 * np.sin(t), 0.12]) for t in np.linspace(0, 2 * np.pi, frames)]

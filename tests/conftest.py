@@ -32,5 +32,5 @@ def scene():
     """A robot-less tabletop scene (fast), closed after the test."""
     from narrated.sim import TabletopScene
 
-    with TabletopScene(image_size=(64, 64), seed=0, with_robot=False) as world:
+    with TabletopScene(image_size=(64, 64), with_robot=False) as world:
         yield world

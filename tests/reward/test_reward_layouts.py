@@ -23,7 +23,7 @@ INSIDE = [("duck", "bowl"), ("cube", "box"), ("lego", "tray"), ("mug", "box"), (
 def scene():
     from narrated.sim.scene import TabletopScene
 
-    with TabletopScene(with_robot=False, seed=0) as tabletop:
+    with TabletopScene(with_robot=False) as tabletop:
         yield tabletop
 
 

@@ -6,7 +6,7 @@ from narrated.sim.teacher import Teacher, TeacherConfig
 
 def test_teacher_demonstrations_end_in_the_narrated_relation():
     config = TeacherConfig(demos=(6, 6))
-    with TabletopScene(image_size=(48, 48), seed=1) as scene:
+    with TabletopScene(image_size=(48, 48)) as scene:
         teacher = Teacher(scene, config)
         frames = list(teacher.perform(np.random.default_rng(1)))
         demos = teacher.demonstrations
@@ -26,7 +26,7 @@ def test_teacher_demonstrations_end_in_the_narrated_relation():
 
 def test_consecutive_demonstrations_reuse_the_pair():
     config = TeacherConfig(demos=(12, 12), run_length=(3, 3))
-    with TabletopScene(image_size=(32, 32), seed=2) as scene:
+    with TabletopScene(image_size=(32, 32)) as scene:
         teacher = Teacher(scene, config)
         for _ in teacher.perform(np.random.default_rng(2)):
             pass
@@ -37,7 +37,7 @@ def test_consecutive_demonstrations_reuse_the_pair():
 
 def test_directional_placements_follow_the_configured_distance_and_spread():
     config = TeacherConfig(beside_distance=(0.06, 0.07), beside_spread=0.1)
-    with TabletopScene(image_size=(32, 32), seed=3) as scene:
+    with TabletopScene(image_size=(32, 32)) as scene:
         teacher = Teacher(scene, config)
         subject, reference = scene.add_object("cube", (0.1, 0.1)), scene.add_object("box", (0.0, 0.0))
         rng = np.random.default_rng(3)

@@ -168,7 +168,7 @@ def _worker_job(job) -> None:
 
     # A fresh physics client per video: body ids and physics then depend on the seed alone, not on
     # which worker ran which videos before, so resumed and parallel runs give the same files.
-    with TabletopScene(image_size=(config.image_size, config.image_size), seed=seed) as scene:
+    with TabletopScene(image_size=(config.image_size, config.image_size)) as scene:
         write_video_record(scene, config, root, seed)
 
 

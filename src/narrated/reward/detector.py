@@ -97,9 +97,7 @@ class RewardDetector:
         """
         if isinstance(sentence, Goal):
             return sentence
-        from narrated.language import parse_goal
-
-        return _parse_cached(sentence, self.parser) if isinstance(sentence, str) else parse_goal(sentence)
+        return _parse_cached(sentence, self.parser)
 
     def _text(self, sentence: str | Goal) -> str:
         if isinstance(sentence, Goal):

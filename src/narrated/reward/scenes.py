@@ -136,7 +136,7 @@ class PairRenderer:
     def __init__(self, image_size: tuple[int, int] = (128, 128), seed: int = 0) -> None:
         from narrated.sim.scene import TabletopScene
 
-        self.scene = TabletopScene(image_size=image_size, seed=seed, with_robot=False)
+        self.scene = TabletopScene(image_size=image_size, with_robot=False)
         self.image_size = image_size
         #: The RGB image of the last successful `render_pair` (for figures).
         self.last_rgb = None

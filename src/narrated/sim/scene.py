@@ -1,12 +1,13 @@
 """The PyBullet tabletop world: a table, a Kuka IIWA with gripper, objects, containers and a fixed camera.
 
-Every PyBullet call passes ``physicsClientId`` so that several scenes live in one process.
+Every PyBullet call passes ``physicsClientId`` so that several scenes live in one process. The robot's
+methods are `narrated.sim.arm.KinematicArm`'s; rendering is `narrated.sim.render`'s (`View` and
+`boxes_from_mask` are importable from here too, as are the arm's constants).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -14,23 +15,23 @@ from dataclasses import dataclass
 import numpy as np
 
 from narrated.sim import relations as rules
+from narrated.sim.arm import (  # noqa: F401  (the arm's constants, importable from here as before)
+    ARM_JOINTS,
+    DOWN,
+    END_EFFECTOR_LINK,
+    FINGER_JOINTS,
+    FREE_GRIPPER_JOINTS,
+    GRIPPER_LENGTH,
+    NATURAL_ARM_POSE,
+    REST_POSITION,
+    ROBOT_BASE,
+    KinematicArm,
+)
 from narrated.sim.assets import COLORS, WALL_THICKNESS, AssetSpec, asset, wall_boxes
 from narrated.sim.camera import Camera
+from narrated.sim.render import View, boxes_from_mask, render_view  # noqa: F401  (View, boxes_from_mask re-exported)
 
 TABLE_HEIGHT = 0.626  # pybullet_data's table.urdf top surface, which we put at z = 0
-ROBOT_BASE = (-0.55, 0.0, 0.0)
-END_EFFECTOR_LINK = 6
-#: Vertical distance from the IIWA's last link to the middle of the closed gripper's fingertips (m).
-GRIPPER_LENGTH = 0.21
-ARM_JOINTS = tuple(range(7))
-FINGER_JOINTS = {8: -1, 11: 1}  # joint index -> sign of "open"
-DOWN = (0.0, math.pi, 0.0)
-#: Where the arm rests between demonstrations: high, out of the workspace's middle.
-REST_POSITION = (-0.3, 0.3, 0.4)
-#: The elbow-up arm posture (joint angles, rad) that `TabletopScene.pose_arm_naturally` keeps close to.
-NATURAL_ARM_POSE = (0.0, 0.5, 0.0, -1.6, 0.0, 1.0, 0.0)
-#: The gripper's unpowered joints nothing resets (its turn on the arm, the two fingertips): they swing as physics steps.
-FREE_GRIPPER_JOINTS = (7, 10, 13)
 
 
 @dataclass(frozen=True)
@@ -59,34 +60,11 @@ class SceneObject:
         return f"{self.color} {self.spec.name}"
 
 
-@dataclass
-class View:
-    """One render of the scene.
-
-    Attributes:
-        rgb: (H, W, 3) uint8 image.
-        segmentation: (H, W) int32 body id per pixel (-1 background), or None.
-        boxes: {handle: (x1, y1, x2, y2)} tight pixel boxes of each visible object (x2, y2 exclusive).
-        labels: {handle: label} for the objects in `boxes`.
-    """
-
-    rgb: np.ndarray
-    segmentation: np.ndarray | None
-    boxes: dict[int, tuple[float, float, float, float]]
-    labels: dict[int, str]
-
-    @property
-    def image_size(self) -> tuple[int, int]:
-        """(width, height)."""
-        return self.rgb.shape[1], self.rgb.shape[0]
-
-
-class TabletopScene:
+class TabletopScene(KinematicArm):
     """A tabletop world in its own PyBullet client.
 
     Args:
         image_size: (width, height) of renders.
-        seed: seed of `self.rng`, from which every random choice of the scene is drawn.
         gui: open PyBullet's GUI (needs a screen) instead of DIRECT mode.
         with_robot: load the Kuka IIWA with its gripper.
         camera: the camera; default `Camera` at `image_size`.
@@ -96,7 +74,6 @@ class TabletopScene:
     def __init__(
         self,
         image_size: tuple[int, int] = (128, 128),
-        seed: int = 0,
         gui: bool = False,
         with_robot: bool = True,
         camera: Camera | None = None,
@@ -107,7 +84,6 @@ class TabletopScene:
 
         self._p = p
         self.client = p.connect(p.GUI if gui else p.DIRECT)
-        self.rng = np.random.default_rng(seed)
         self.camera = camera or Camera(width=image_size[0], height=image_size[1])
         self.time_step = time_step
         self.objects: dict[int, SceneObject] = {}
@@ -121,14 +97,7 @@ class TabletopScene:
         self.table = p.loadURDF("table/table.urdf", [0.0, 0.0, -TABLE_HEIGHT], useFixedBase=True, physicsClientId=cid)
         self.robot: int | None = None
         if with_robot:
-            self.robot = p.loadSDF("kuka_iiwa/kuka_with_gripper2.sdf", physicsClientId=cid)[0]
-            p.resetBasePositionAndOrientation(self.robot, ROBOT_BASE, (0, 0, 0, 1), physicsClientId=cid)
-            for joint in range(p.getNumJoints(self.robot, physicsClientId=cid)):
-                p.setCollisionFilterGroupMask(self.robot, joint, 0, 0, physicsClientId=cid)
-                p.setJointMotorControl2(self.robot, joint, p.VELOCITY_CONTROL, force=0, physicsClientId=cid)
-            p.setCollisionFilterGroupMask(self.robot, -1, 0, 0, physicsClientId=cid)
-            self.move_gripper(REST_POSITION)
-            self.open_gripper(True)
+            self._load_robot()
 
     # ------------------------------------------------------------------------------------------ objects
 
@@ -289,11 +258,6 @@ class TabletopScene:
         mass = 0.0 if static else self.objects[handle].spec.mass
         self._p.changeDynamics(handle, -1, mass=mass, physicsClientId=self.client)
 
-    def reset_arm(self) -> None:
-        """Put the arm's joints at 0 (IK starts from the current joints: a fixed start makes moves repeatable)."""
-        for joint in ARM_JOINTS:
-            self._p.resetJointState(self.robot, joint, 0.0, physicsClientId=self.client)
-
     def centre(self, handle: int) -> np.ndarray:
         """World centre of a body's AABB."""
         low, high = self._p.getAABB(handle, physicsClientId=self.client)
@@ -335,13 +299,6 @@ class TabletopScene:
         if self.robot is not None and self._held is None:
             self._pose_arm()
 
-    def _pose_arm(self) -> None:
-        p, cid = self._p, self.client
-        for joint, value in zip(ARM_JOINTS, self._arm_pose, strict=False):
-            p.resetJointState(self.robot, joint, value, physicsClientId=cid)
-        for joint, sign in FINGER_JOINTS.items():
-            p.resetJointState(self.robot, joint, sign * self._finger_pose, physicsClientId=cid)
-
     def settle(self, max_steps: int = 480, speed: float = 0.005, check_every: int = 12, on_check=None) -> int:
         """Step physics until every free body moves slower than `speed` (m/s); returns the steps taken.
 
@@ -363,105 +320,6 @@ class TabletopScene:
                 return taken + check_every
         return max_steps
 
-    # ------------------------------------------------------------------------------------------ robot
-
-    def gripper_position(self) -> np.ndarray:
-        """World position between the fingertips (the point that holds an object)."""
-        if self.robot is None:
-            raise RuntimeError("this scene has no robot")
-        state = self._p.getLinkState(self.robot, END_EFFECTOR_LINK, physicsClientId=self.client)
-        return np.asarray(state[4]) - np.array([0.0, 0.0, GRIPPER_LENGTH])
-
-    def move_gripper(self, position, iterations: int = 1) -> None:
-        """Put the gripper (fingertips) at `position`, pointing down, by inverse kinematics (kinematically)."""
-        if self.robot is None:
-            raise RuntimeError("this scene has no robot")
-        p, cid = self._p, self.client
-        target = (position[0], position[1], position[2] + GRIPPER_LENGTH)
-        orientation = p.getQuaternionFromEuler(DOWN)
-        for _ in range(iterations):
-            joints = p.calculateInverseKinematics(
-                self.robot, END_EFFECTOR_LINK, target, orientation, maxNumIterations=50, physicsClientId=cid
-            )
-            self._arm_pose = list(joints[: len(ARM_JOINTS)])
-            self._pose_arm()
-        if self._held is not None:
-            self._follow_gripper()
-
-    def pose_arm_naturally(self, position=None, yaw: float = 0.0, iterations: int = 3) -> float:
-        """Re-pose the arm elbow-up with the fingertips at `position` (default: where they are); returns the miss (m).
-
-        Null-space inverse kinematics within the joint limits, started from and drawn towards
-        `NATURAL_ARM_POSE`, the gripper pointing down and turned by `yaw` (rad) about the vertical (at 0 its
-        fingers close along x, as `move_gripper` leaves them). The held object is not moved, and the arm
-        collides with nothing, so only how the arm looks changes: for display (videos), inside `snapshot`.
-        (`move_gripper`'s IK starts from the arm's current joints, which can fold the elbow down beside the
-        held object and the forearm over it.) The gripper's free joints (`FREE_GRIPPER_JOINTS`) are
-        straightened, so the shown arm is a function of the fingertips' position and the fingers' opening.
-        """
-        if self.robot is None:
-            raise RuntimeError("this scene has no robot")
-        p, cid = self._p, self.client
-        target = np.asarray(self.gripper_position() if position is None else position, dtype=float)
-        for joint in FREE_GRIPPER_JOINTS:
-            p.resetJointState(self.robot, joint, 0.0, physicsClientId=cid)
-        limits = [p.getJointInfo(self.robot, j, physicsClientId=cid)[8:10] for j in ARM_JOINTS]
-        lower, upper = [low for low, _ in limits], [high for _, high in limits]
-        self._arm_pose = list(NATURAL_ARM_POSE)
-        self._pose_arm()
-        for _ in range(iterations):
-            joints = p.calculateInverseKinematics(
-                self.robot, END_EFFECTOR_LINK, (target + [0.0, 0.0, GRIPPER_LENGTH]).tolist(),
-                p.getQuaternionFromEuler((DOWN[0], DOWN[1], DOWN[2] + yaw)), lowerLimits=lower, upperLimits=upper,
-                jointRanges=[high - low for low, high in limits], restPoses=list(NATURAL_ARM_POSE),
-                maxNumIterations=100, physicsClientId=cid,
-            )
-            self._arm_pose = list(joints[: len(ARM_JOINTS)])
-            self._pose_arm()
-        return float(np.linalg.norm(self.gripper_position() - target))
-
-    def open_gripper(self, is_open: bool = True) -> None:
-        """Open or close the fingers (cosmetic: a held object is attached kinematically)."""
-        if self.robot is None:
-            return
-        self._finger_pose = 0.35 if is_open else 0.05
-        self._pose_arm()
-
-    def grasp(self, handle: int) -> None:
-        """Attach an object to the gripper: it follows the fingertips until `release`."""
-        offset = self.centre(handle) - (self.gripper_position() if self.robot is not None else self.centre(handle))
-        self._held = (handle, offset)
-        self.open_gripper(False)
-
-    def carry(self, handle: int, position) -> None:
-        """Move a held object's centre to `position` (without a robot: the kinematic hand)."""
-        if self.robot is not None:
-            self.move_gripper(np.asarray(position) - (self._held[1] if self._held else 0.0))
-        else:
-            self.place(handle, tuple(position), self.yaw(handle))
-
-    def release(self) -> None:
-        """Let go of the held object (it falls under physics from where it is)."""
-        if self._held is not None:
-            self._p.resetBaseVelocity(self._held[0], (0, 0, 0), (0, 0, 0), physicsClientId=self.client)
-        self._held = None
-        self.open_gripper(True)
-
-    @property
-    def held(self) -> int | None:
-        """The handle of the held object, if any."""
-        return None if self._held is None else self._held[0]
-
-    def _follow_gripper(self) -> None:
-        handle, offset = self._held
-        if self.robot is None:
-            return
-        position, orientation = self.pose(handle)
-        shift = self.gripper_position() + offset - self.centre(handle)
-        self._p.resetBasePositionAndOrientation(handle, (position + shift).tolist(), orientation,
-                                                physicsClientId=self.client)
-        self._p.resetBaseVelocity(handle, (0, 0, 0), (0, 0, 0), physicsClientId=self.client)
-
     def yaw(self, handle: int) -> float:
         """A body's rotation about +z (rad)."""
         return self._p.getEulerFromQuaternion(self.pose(handle)[1], physicsClientId=self.client)[2]
@@ -475,25 +333,7 @@ class TabletopScene:
             segmentation: also compute the segmentation mask and per-object boxes.
             camera: another camera (e.g. another image size); the scene's by default.
         """
-        p = self._p
-        camera = camera or self.camera
-        flags = 0 if segmentation else p.ER_NO_SEGMENTATION_MASK
-        _, _, rgba, _, mask = p.getCameraImage(
-            camera.width,
-            camera.height,
-            viewMatrix=camera.view_matrix,
-            projectionMatrix=camera.projection_matrix,
-            renderer=p.ER_TINY_RENDERER,
-            shadow=0,
-            flags=flags,
-            physicsClientId=self.client,
-        )
-        rgb = np.asarray(rgba, dtype=np.uint8).reshape(camera.height, camera.width, 4)[:, :, :3]
-        if not segmentation:
-            return View(rgb, None, {}, {})
-        mask = np.asarray(mask, dtype=np.int32).reshape(camera.height, camera.width)
-        boxes = boxes_from_mask(mask, list(self.objects))
-        return View(rgb, mask, boxes, {h: self.objects[h].label for h in boxes})
+        return render_view(self._p, self.client, camera or self.camera, self.objects, segmentation)
 
     def close(self) -> None:
         """Disconnect this scene's physics client."""
@@ -514,14 +354,3 @@ class TabletopScene:
             pass
 
 
-def boxes_from_mask(mask: np.ndarray, handles: list[int]) -> dict[int, tuple[float, float, float, float]]:
-    """Tight pixel boxes (x1, y1, x2, y2), x2/y2 exclusive, of each handle visible in a segmentation mask."""
-    boxes = {}
-    for handle in handles:
-        hit = mask == handle
-        rows = np.flatnonzero(hit.any(axis=1))
-        if rows.size == 0:
-            continue
-        cols = np.flatnonzero(hit.any(axis=0))
-        boxes[handle] = (float(cols[0]), float(rows[0]), float(cols[-1] + 1), float(rows[-1] + 1))
-    return boxes

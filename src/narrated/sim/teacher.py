@@ -180,7 +180,6 @@ class Teacher:
         self.demonstrations: list[Demonstration] = []
         self.dropped = 0
         self._frame_index = 0
-        self._demo_index = 0
         self._pair: tuple[int, int] = (-1, -1)
         self._target: np.ndarray | None = None  # the last commanded fingertip position
         self._closed = False  # the commanded grip
