@@ -24,6 +24,7 @@ from narrated.reward.scenes import BoxExamples, PairRenderer, negative_placement
 from narrated.sim import relations as rules
 from narrated.sim.assets import COLORS
 from narrated.sim.narration import narrate
+from narrated.sim.placement import allowed_relations
 
 #: Bumped whenever the images change (cache files carry it): 2 = undecidable configurations redrawn.
 BENCHMARK_VERSION = 2
@@ -79,14 +80,8 @@ def rule_robustness(subject, reference, right, forward) -> float:
 
 
 def _valid_placements(relation: str, reference) -> list[str]:
-    placements = []
-    for placement in negative_placements(relation):
-        if placement == "in" and not reference.is_container:
-            continue
-        if placement == "on" and not reference.flat_top:
-            continue
-        placements.append(placement)
-    return placements
+    allowed = allowed_relations(reference, subject_size=None)  # the rule decides afterwards, so no fit check
+    return [p for p in negative_placements(relation) if p == "random" or p in allowed]
 
 
 def build_benchmark(

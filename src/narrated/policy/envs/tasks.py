@@ -207,7 +207,7 @@ def sample_relation_episode(seed: int, split: str = "seen", relations: tuple[str
     task = task or sample_task(rng, split, relations, weights)
     for _ in range(200):
         xy, yaw = _region_pose(rng)
-        if task.relation in ("in", "on") or reachable(task, xy):
+        if task.relation not in DIRECTIONAL or reachable(task, xy):
             return Episode(seed, task, xy, yaw)
     raise RuntimeError(f"no reachable layout for {task.sentence!r} (episode {seed})")
 
