@@ -13,9 +13,12 @@ This module imports nothing heavy: command configs call it from ``__post_init__`
 from __future__ import annotations
 
 import contextvars
+import functools
 import math
 import os
 import re
+import types
+import typing
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -35,6 +38,12 @@ class ConfigError(NarratedError, ValueError):
 
 class PathError(NarratedError, ValueError):
     """A name or path would leave its root folder, or a folder is not where output can go."""
+
+
+class BenchmarkError(NarratedError):
+    """Some of a benchmark's runs failed (the others' rows are kept)."""
+
+    exit_code = 1
 
 
 _DEFERRED = contextvars.ContextVar("narrated_deferred_validation", default=False)
@@ -212,17 +221,43 @@ COUNT_LIMITS = {"videos": 10_000, "workers": 64, "n_envs": 64, "images": 1_000_0
 
 
 def check_fields(config: Any) -> None:
-    """Check every field of a config dataclass that `FIELD_RULES` names; raise `ConfigError` on the first bad one."""
+    """Check every field of a config dataclass that `FIELD_RULES` names, and every `Literal` field (a choice,
+    or a tuple of choices) against its choices; raise `ConfigError` on the first bad one."""
     import dataclasses
 
+    choices = _literal_fields(type(config))
     for field in dataclasses.fields(config):
         rule = FIELD_RULES.get(field.name)
         value = getattr(config, field.name)
+        if rule is None and field.name in choices:
+            rule = ("choice", choices[field.name])
         if rule is None or value is None:
             continue
         _apply(field.name, value, *rule)
         if field.name in COUNT_LIMITS and isinstance(value, int) and value > COUNT_LIMITS[field.name]:
             raise ConfigError(f"{flag(field.name)} must be at most {COUNT_LIMITS[field.name]}, got {value}")
+
+
+@functools.cache
+def _literal_fields(cls: type) -> dict[str, tuple]:
+    """{field: choices} of a dataclass's fields typed ``Literal[...]``, ``Literal[...] | None`` or
+    ``tuple[Literal[...], ...]`` (a dataclass does not check its types; tyro does, for the CLI only)."""
+    try:
+        hints = typing.get_type_hints(cls)
+    except (NameError, TypeError):  # an annotation that cannot be resolved here: no choices to check
+        return {}
+    return {name: choices for name, hint in hints.items() if (choices := _literal_choices(hint))}
+
+
+def _literal_choices(hint: Any) -> tuple:
+    origin = typing.get_origin(hint)
+    if origin is typing.Literal:
+        return typing.get_args(hint)
+    if origin is tuple and len(typing.get_args(hint)) == 2 and typing.get_args(hint)[1] is Ellipsis:
+        return _literal_choices(typing.get_args(hint)[0])
+    if origin in (typing.Union, types.UnionType):
+        return tuple(c for arg in typing.get_args(hint) if arg is not type(None) for c in _literal_choices(arg))
+    return ()
 
 
 def _apply(name: str, value: Any, kind: str, argument: Any) -> None:

@@ -4,12 +4,12 @@ import re
 import shutil
 import subprocess
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
-from narrated.report.html import Section, write_report
+from narrated.report.html import Section, Table, write_report
+from narrated.report.results import DataResult, FiguresResult, RewardsResult, SectionResult
 from narrated.report.summary import build_report, table1
 
 
@@ -36,26 +36,25 @@ def _rows():
     return rows
 
 
-def _fake_ctx(tmp_path: Path):
+def _fake_inputs(tmp_path: Path):
     stages = tmp_path / "stages"
     (stages / "report").mkdir(parents=True)
     (stages / "data").mkdir()
     (stages / "data" / "stage.json").write_text('{"wall_s": 12.5}')
     inputs = {
-        "data": {"videos": 1, "demonstrations": 3, "success": 3, "example_video": str(_video(tmp_path / "v.mp4")),
-                 "example_narration": ["I am putting the duck in the box"]},
-        "rewards": {"rows": _rows(), "sweep": [{"bias": 0.0, "seed": 0, "in": 0.9, "avg": 0.8}],
-                    "table_png": str(_png(tmp_path / "table1.png"))},
-        "figures": {"figures": [str(_png(tmp_path / "retrieval.png"))]},
-        "policies": {"notes": ["smaller budget"], "tables": [{"header": ["policy", "seen"], "rows": [["x", 0.9]]}],
-                     "images": [[str(_png(tmp_path / "curves.png")), "learning curves"]], "videos": []},
+        "data": DataResult([], 1, 3, 3, str(_video(tmp_path / "v.mp4")), ["I am putting the duck in the box"]),
+        "rewards": RewardsResult(_rows(), [{"bias": 0.0, "seed": 0, "in": 0.9, "avg": 0.8}], "",
+                                 str(_png(tmp_path / "table1.png")), "", ""),
+        "figures": FiguresResult([str(_png(tmp_path / "retrieval.png"))]),
+        "policies": SectionResult([Table(["policy", "seen"], [["x", 0.9]])], ["smaller budget"],
+                                  [[str(_png(tmp_path / "curves.png")), "learning curves"]], []),
     }
-    return SimpleNamespace(folder=stages / "report", inputs=inputs, params={"mode": "quick", "seed": 0,
-                                                                           "cache": str(tmp_path / "cache")})
+    return inputs, stages
 
 
 def test_report_holds_tables_figures_and_provenance(tmp_path):
-    index = build_report(_fake_ctx(tmp_path), tmp_path / "report")
+    inputs, stages = _fake_inputs(tmp_path)
+    index = build_report(inputs, stages, "quick", 0, tmp_path / "report")
     page = index.read_text()
     assert page.count("<table>") >= 5
     assert "paper: HardNeg" in page and "torch" in page and "12.5" in page
@@ -76,7 +75,8 @@ def test_missing_asset_is_an_error(tmp_path):
 
 @pytest.mark.skipif(shutil.which("chromium") is None, reason="Debian's chromium is not installed")
 def test_report_renders_in_headless_chromium_as_a_plain_file(tmp_path):
-    index = build_report(_fake_ctx(tmp_path), tmp_path / "report")
+    inputs, stages = _fake_inputs(tmp_path)
+    index = build_report(inputs, stages, "quick", 0, tmp_path / "report")
     dom = subprocess.run(
         ["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
          "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-quic",

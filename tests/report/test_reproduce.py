@@ -1,38 +1,73 @@
 """`narrated reproduce` at a tiny budget: every stage runs, the report is written, a re-run is cached."""
 
 import json
+from dataclasses import replace
+
+import pytest
 
 from narrated.report import reproduce
-
-_real_budgets = reproduce.budgets
-
-
-def _tiny_budgets(full: bool):
-    budgets = _real_budgets(False)
-    budgets["data"] = {"videos": 1, "seeds": 1, "image_size": 64}
-    budgets["rewards"] = {"seeds": 1, "videos": 1, "images": 60, "per_relation": 8, "pretrain_epochs": 1,
-                          "finetune_epochs": 1, "sweep": [0.0]}
-    budgets["policies"] = {"obs": ["object"], "rewards": ["oracle", "learned"], "seeds": [0],
-                           "timesteps": {"object": 60, "rgb": 60}, "rgb_batch_size": 8, "rgb_augment_shift": 2,
-                           "test_episodes": 3,
-                           "workers": 1, "curve_every": 0,
-                           "curve_episodes": 2, "ablation": False, "instructions": ["put the duck in the box"]}
-    budgets["relations"] = {**budgets["relations"], "timesteps": 60, "test_episodes": 1, "curve_every": 0,
-                            "instructions": ["put the duck to the left of the book"]}
-    return budgets
+from narrated.report.budget import DataBudget, make_budget
 
 
-def test_reproduce_smoke(tmp_path, monkeypatch):
-    monkeypatch.setattr(reproduce, "budgets", _tiny_budgets)
+def tiny_budget():
+    """The quick budget cut down to seconds (a budget is a plain value a test can pass in)."""
+    quick = make_budget("quick")
+    policies = replace(quick.policies.benchmark, obs=("object",), timesteps=60, rgb_timesteps=60, rgb_batch_size=8,
+                       rgb_augment_shift=2, test_episodes=3, workers=1, curve_every=0, curve_episodes=2,
+                       ablation=False)
+    relations = replace(quick.relations.benchmark, relations_timesteps=60, test_episodes=1, curve_every=0)
+    return replace(quick, data=DataBudget(videos=1, seeds=1),
+                   rewards=replace(quick.rewards, videos=1, images=60, per_relation=8, pretrain_epochs=1,
+                                   finetune_epochs=1, sweep=(0.0,)),
+                   policies=replace(quick.policies, benchmark=policies, instructions=("put the duck in the box",)),
+                   relations=replace(quick.relations, benchmark=relations,
+                                     instructions=("put the duck to the left of the book",)))
+
+
+def test_reproduce_smoke(tmp_path):
     config = reproduce.Config(out=tmp_path / "out")
-    reproduce.run(config)
+    budget = tiny_budget()
+    reproduce.run(config, budget)
     index = tmp_path / "out" / "report" / "index.html"
     page = index.read_text()
     assert "Table 1" in page and "Table 2" in page and "ObjectPolicyNet" in page
     assert "Table 2b" in page and "six relations" in page and "relation_rollout_0.mp4" in page
+    assert "(1 seed)" in page and "± 0.000" not in page  # a one-seed row says so instead of a zero spread
     records = {p.parent.name: json.loads(p.read_text()) for p in (tmp_path / "out" / "stages").glob("*/stage.json")}
     assert set(records) == set(reproduce.STAGES)
-    # A second run finds every stage but the report cached.
-    reproduce.run(config)
+    assert records["policies"]["params"]["budget"]["benchmark"]["timesteps"] == 60  # the budget it ran
+    # A second run finds every stage but the report cached, and reads their results back typed.
+    reproduce.run(config, budget)
     again = {p.parent.name: json.loads(p.read_text()) for p in (tmp_path / "out" / "stages").glob("*/stage.json")}
     assert all(again[name]["wall_s"] == records[name]["wall_s"] for name in reproduce.STAGES if name != "report")
+    # Another budget is another key: the changed stage and those after it run again.
+    reproduce.run(config, replace(budget, relations=replace(
+        budget.relations, instructions=("put the duck to the right of the book",))))
+    third = {p.parent.name: json.loads(p.read_text()) for p in (tmp_path / "out" / "stages").glob("*/stage.json")}
+    assert third["relations"]["key"] != again["relations"]["key"] and third["policies"] == again["policies"]
+
+
+def test_budget_flags_and_the_built_in_budgets():
+    from narrated.cli import _normalise_argv
+
+    assert _normalise_argv(["reproduce", "--quick", "--out", "x"]) == ["reproduce", "--budget", "quick", "--out", "x"]
+    assert _normalise_argv(["reproduce", "--full"]) == ["reproduce", "--budget", "full"]
+    assert _normalise_argv(["generate", "--quick"]) == ["generate", "--quick"]  # only reproduce has the alias
+    quick, full = make_budget("quick", seed=5), make_budget("full", seed=5)
+    assert quick.policies.benchmark.seeds == (5,) and full.policies.benchmark.seeds == (5, 6, 7)
+    assert full.policies.benchmark.timesteps > quick.policies.benchmark.timesteps
+    assert quick.relations.benchmark.task == "relations" and quick.policies.benchmark.task == "in"
+    with pytest.raises(reproduce.ConfigError, match="unknown stage"):
+        reproduce.Config(force=("nope",))
+
+
+def test_editing_a_stage_source_changes_its_key(tmp_path, monkeypatch):
+    from narrated import cachekeys
+    from narrated.report.stages import Stage, stage_key
+
+    stage = Stage("s", lambda ctx: {}, {"x": 1}, sources=("narrated.goals",))
+    before = stage_key(stage, {}, "0.1.0")
+    real = cachekeys._module_digest
+    monkeypatch.setattr(cachekeys, "_module_digest", lambda name: real(name) + "edited")
+    assert stage_key(stage, {}, "0.1.0") != before
+    assert stage_key(replace(stage, sources=()), {}, "0.1.0") == stage_key(replace(stage, sources=()), {}, "0.1.0")

@@ -15,6 +15,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from narrated.errors import BenchmarkError
 from narrated.goals import RELATIONS
 
 SPLITS = ("seen", "unseen")
@@ -63,6 +64,30 @@ def evaluate_relations(act, obs_mode: str, episodes: int, relations=RELATIONS, s
     return success
 
 
+def evaluate_in(act, obs_mode: str, episodes: int) -> dict[str, float]:
+    """{split: success by the rule} of an "in" policy on ``PlaceObject-v0``'s test episodes, seen and unseen."""
+    from narrated.policy.envs.place import PlaceObjectEnv
+    from narrated.policy.evaluate import evaluate
+
+    success = {}
+    for split in SPLITS:
+        env = PlaceObjectEnv(obs_mode=obs_mode, split=split)
+        try:
+            success[split] = evaluate(act, env, episodes)
+        finally:
+            env.close()
+    return success
+
+
+def load_scorer(reward: str, detector: str | Path | None):
+    """The `RewardDetector` at `detector` for R_d (None for R_gt, or to let training load the shipped one)."""
+    if reward != "learned" or detector is None:
+        return None
+    from narrated.reward.detector import RewardDetector
+
+    return RewardDetector.load(detector)
+
+
 def train_relations(reward: str, seed: int, timesteps: int, output: Path, test_episodes: int, obs: str = "object",
                     curve_every: int = 0, curve_episodes: int = 30, specialist: bool = False,
                     detector: str | None = None, **train_overrides) -> RelationRun:
@@ -73,7 +98,6 @@ def train_relations(reward: str, seed: int, timesteps: int, output: Path, test_e
     import torch
 
     from narrated.policy.checkpoint import load_policy
-    from narrated.policy.evaluate import evaluate
     from narrated.policy.train import Config as TrainConfig
     from narrated.policy.train import train
 
@@ -83,21 +107,10 @@ def train_relations(reward: str, seed: int, timesteps: int, output: Path, test_e
                          checkpoint_every=0, **train_overrides)
     callback = None if specialist or not curve_every else RelationCurve(obs, curve_every, curve_episodes,
                                                                          config.goal_encoding)
-    scorer = None
-    if reward == "learned" and detector is not None:
-        from narrated.reward.detector import RewardDetector
-
-        scorer = RewardDetector.load(detector)
-    result = train(config, scorer=scorer, callbacks=[callback.make()] if callback else None)
+    result = train(config, scorer=load_scorer(reward, detector), callbacks=[callback.make()] if callback else None)
     policy = load_policy(result.policy_dir)
     if specialist:
-        from narrated.policy.envs.place import PlaceObjectEnv
-
-        success = {}
-        for split in SPLITS:
-            env = PlaceObjectEnv(obs_mode=obs, split=split)
-            success["in", split] = evaluate(policy.act, env, test_episodes)
-            env.close()
+        success = {("in", split): value for split, value in evaluate_in(policy.act, obs, test_episodes).items()}
     else:
         success = evaluate_relations(policy.act, obs, test_episodes, goal_encoding=policy.goal_encoding)
     return RelationRun("specialist" if specialist else "multi", reward, seed, timesteps, success,
@@ -180,8 +193,6 @@ def run_table(rewards, seeds, timesteps: int, specialist_timesteps: int, output:
     if curve_every:
         plot_curves(runs, output / "learning_curves_relations.png")
     if failures:
-        from narrated.policy.benchmark import BenchmarkError
-
         last = "; ".join(trace.strip().splitlines()[-1] for trace in failures)
         raise BenchmarkError(f"{len(failures)} of {len(jobs)} Table 2b runs failed ({last}); their tracebacks are "
                              "printed above, table2b.csv holds the runs that finished")
@@ -201,14 +212,13 @@ def _append_csv(path: Path, run: RelationRun) -> None:
                              round(run.train_s)])
 
 
-def _cell(values: list[float]) -> str:
-    import numpy as np
-
+def cell(values: list[float]) -> str:
+    """A table cell: mean ± half the range over seeds, or the value and "(1 seed)" for one seed."""
     if not values:
         return "-"
     if len(values) == 1:
         return f"{values[0]:.3f} (1 seed)"
-    return f"{np.mean(values):.3f} ± {(max(values) - min(values)) / 2:.3f}"
+    return f"{sum(values) / len(values):.3f} ± {(max(values) - min(values)) / 2:.3f}"
 
 
 def table_rows(runs: list[RelationRun]) -> list[list[str]]:
@@ -224,11 +234,11 @@ def table_rows(runs: list[RelationRun]) -> list[list[str]]:
                 continue
             label = "ObjectPolicyNet, six relations" if policy == "multi" else 'ObjectPolicyNet, "in" specialist'
             for split in SPLITS:
-                cells = [_cell([r.success[rel, split] for r in group if (rel, split) in r.success])
+                cells = [cell([r.success[rel, split] for r in group if (rel, split) in r.success])
                          for rel in RELATIONS]
                 averages = [np.mean([r.success[rel, split] for rel in RELATIONS]) for r in group
                             if all((rel, split) in r.success for rel in RELATIONS)]
-                rows.append([f"{label} ({names[reward]})", split, *cells, _cell(averages), str(len(group))])
+                rows.append([f"{label} ({names[reward]})", split, *cells, cell(averages), str(len(group))])
     return rows
 
 

@@ -8,7 +8,6 @@ a headless browser (and a person, through the banner it shows) can tell that the
 
 from __future__ import annotations
 
-import csv
 import html
 import shutil
 from dataclasses import dataclass, field
@@ -48,12 +47,6 @@ class Table:
     header: list[str]
     rows: list[list]
     caption: str = ""
-
-    @classmethod
-    def from_csv(cls, path: str | Path, caption: str = "") -> Table:
-        with open(path, newline="", encoding="utf-8") as handle:
-            reader = list(csv.reader(handle))
-        return cls(reader[0], reader[1:], caption)
 
 
 @dataclass

@@ -1,14 +1,15 @@
-"""Cached pipeline stages: each stage's output folder is keyed by its configuration.
+"""Cached pipeline stages: each stage's output folder is keyed by its configuration and its code.
 
 A stage's folder holds ``stage.json`` once it has finished, with the key (a hash of its parameters,
-the keys of the stages it reads, and the narrated version), its wall time and its results. Running a
-pipeline again skips every stage whose ``stage.json`` key matches; a stage that was interrupted (its
-folder exists without a matching ``stage.json``) is wiped and restarted; ``force`` redoes named stages.
+the source of the modules that make it (`Stage.sources`), the keys of the stages it reads, and the
+narrated version), its wall time and its results. Running a pipeline again skips every stage whose
+``stage.json`` key matches; a stage that was interrupted (its folder exists without a matching
+``stage.json``) is wiped and restarted; ``force`` redoes named stages. A stage may return a dataclass
+(`Stage.result_type`): it is stored as JSON and given back as that type, cached or not.
 """
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import shutil
@@ -18,6 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from narrated.cachekeys import plain, settings_digest, source_digest
 from narrated.demos.format import atomic_path
 from narrated.errors import ConfigError
 
@@ -34,8 +36,8 @@ class StageContext:
     """
 
     folder: Path
-    inputs: dict[str, dict[str, Any]]
-    params: dict[str, Any]
+    inputs: dict[str, Any]
+    params: Any
     advance: Callable[[float], None] = lambda fraction: None
 
 
@@ -45,20 +47,25 @@ class Stage:
 
     Attributes:
         name: unique name (also its folder name and the name `--force` takes).
-        run: the work; returns JSON-able results (paths as strings relative to the stage folder or absolute).
-        params: JSON-able parameters that decide its output (the cache key).
+        run: the work; returns JSON-able results, a dict or a `result_type` dataclass (paths as strings
+            relative to the stage folder or absolute).
+        params: the parameters that decide its output (the cache key): a JSON-able dict or a dataclass.
         depends: names of earlier stages whose results it reads.
         estimate_s: expected wall time, for the time-left display before it has run.
-        locations: names of `params` that say where files are (a cache folder), not what the stage makes:
-            left out of the key, so a copied or moved output folder keeps its cached stages.
+        locations: top-level names of dict `params` that say where files are (a cache folder), not what the
+            stage makes: left out of the key, so a copied or moved output folder keeps its cached stages.
+        sources: modules (or packages) whose source code is part of the key: editing them re-runs the stage.
+        result_type: the dataclass `run` returns, rebuilt from ``stage.json`` when the stage is cached.
     """
 
     name: str
-    run: Callable[[StageContext], dict[str, Any]]
-    params: dict[str, Any] = field(default_factory=dict)
+    run: Callable[[StageContext], Any]
+    params: Any = field(default_factory=dict)
     depends: tuple[str, ...] = ()
     estimate_s: float = 60.0
     locations: tuple[str, ...] = ()
+    sources: tuple[str, ...] = ()
+    result_type: type | None = None
 
 
 @dataclass
@@ -66,16 +73,22 @@ class StageResult:
     name: str
     key: str
     wall_s: float
-    results: dict[str, Any]
+    results: Any
     cached: bool
     folder: Path
 
 
+def _settings(params: Any, locations: tuple[str, ...] = ()) -> Any:
+    params = plain(params)
+    if isinstance(params, dict):
+        return {k: v for k, v in params.items() if k not in locations}
+    return params
+
+
 def stage_key(stage: Stage, upstream: dict[str, str], version: str) -> str:
-    """The cache key of a stage: hash of its parameters, its inputs' keys and the version."""
-    params = {k: v for k, v in stage.params.items() if k not in stage.locations}
-    blob = json.dumps({"params": params, "upstream": upstream, "version": version}, sort_keys=True, default=str)
-    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+    """The cache key of a stage: hash of its parameters, its code, its inputs' keys and the version."""
+    return settings_digest({"params": _settings(stage.params, stage.locations), "upstream": upstream,
+                            "version": version, "source": source_digest(*stage.sources) if stage.sources else ""})
 
 
 def run_pipeline(
@@ -106,47 +119,62 @@ def run_pipeline(
     anchors = _anchors(Path(anchor) if anchor is not None else root)
     done: dict[str, StageResult] = {}
     remaining = {s.name: s.estimate_s for s in stages}
+
+    def report(name: str, fraction: float) -> None:
+        if on_progress:
+            on_progress(name, fraction, sum(remaining.values()))
+
     for stage in stages:
         missing = [d for d in stage.depends if d not in done]
         if missing:
             raise ValueError(f"stage {stage.name} depends on {missing}, which do not run before it")
         key = stage_key(stage, {d: done[d].key for d in stage.depends}, version)
         folder = root / stage.name
-        record_path = folder / "stage.json"
-        record = _read_record(record_path)
+        record = _read_record(folder / "stage.json")
         if record is not None and record.get("key") == key and stage.name not in force:
-            results = _relocate(record["results"], {PLACEHOLDER: anchors[0]})
+            results = _typed(stage, _relocate(record["results"], {PLACEHOLDER: anchors[0]}))
             done[stage.name] = StageResult(stage.name, key, record["wall_s"], results, True, folder)
             remaining[stage.name] = 0.0
-            if on_progress:
-                on_progress(stage.name, 1.0, sum(remaining.values()))
+            report(stage.name, 1.0)
             continue
-        if folder.exists():
-            shutil.rmtree(folder)
-        folder.mkdir(parents=True)
-        start = time.perf_counter()
-
-        def advance(fraction: float, _stage=stage, _start=start) -> None:
-            fraction = min(max(fraction, 0.0), 1.0)
-            elapsed = time.perf_counter() - _start
-            if fraction > 0.02:
-                remaining[_stage.name] = elapsed / fraction * (1 - fraction)
-            else:
-                remaining[_stage.name] = max(0.0, _stage.estimate_s - elapsed)
-            if on_progress:
-                on_progress(_stage.name, fraction, sum(remaining.values()))
-
-        advance(0.0)
-        results = stage.run(StageContext(folder, {d: done[d].results for d in stage.depends}, stage.params, advance))
-        wall = time.perf_counter() - start
-        remaining[stage.name] = 0.0
-        advance(1.0)
-        record = {"key": key, "wall_s": wall, "params": _relocate(stage.params, dict.fromkeys(anchors, PLACEHOLDER)),
-                  "results": _relocate(results, dict.fromkeys(anchors, PLACEHOLDER))}
-        with atomic_path(record_path) as tmp:  # written last, whole: a stage with it has finished
-            tmp.write_text(json.dumps(record, indent=2, sort_keys=True, default=str), encoding="utf-8")
-        done[stage.name] = StageResult(stage.name, key, wall, results, False, folder)
+        done[stage.name] = _run_stage(stage, key, folder, {d: done[d].results for d in stage.depends}, anchors,
+                                      remaining, report)
     return done
+
+
+def _run_stage(stage: Stage, key: str, folder: Path, inputs: dict[str, Any], anchors: list[str],
+               remaining: dict[str, float], report: Callable[[str, float], None]) -> StageResult:
+    """Run one stage in a fresh `folder` and write its ``stage.json`` last, whole."""
+    if folder.exists():
+        shutil.rmtree(folder)
+    folder.mkdir(parents=True)
+    start = time.perf_counter()
+
+    def advance(fraction: float) -> None:
+        fraction = min(max(fraction, 0.0), 1.0)
+        elapsed = time.perf_counter() - start
+        if fraction > 0.02:
+            remaining[stage.name] = elapsed / fraction * (1 - fraction)
+        else:
+            remaining[stage.name] = max(0.0, stage.estimate_s - elapsed)
+        report(stage.name, fraction)
+
+    advance(0.0)
+    results = stage.run(StageContext(folder, inputs, stage.params, advance))
+    wall = time.perf_counter() - start
+    remaining[stage.name] = 0.0
+    advance(1.0)
+    to_placeholder = dict.fromkeys(anchors, PLACEHOLDER)
+    record = {"key": key, "wall_s": wall, "params": _relocate(_settings(stage.params), to_placeholder),
+              "results": _relocate(_settings(results), to_placeholder)}
+    with atomic_path(folder / "stage.json") as tmp:  # a stage with it has finished
+        tmp.write_text(json.dumps(record, indent=2, sort_keys=True, default=str), encoding="utf-8")
+    return StageResult(stage.name, key, wall, results, False, folder)
+
+
+def _typed(stage: Stage, stored: Any) -> Any:
+    """Results read back from ``stage.json``, as the stage's `result_type` when it has one."""
+    return stage.result_type(**stored) if stage.result_type is not None else stored
 
 
 #: How a path inside the anchor folder is stored in ``stage.json``.
