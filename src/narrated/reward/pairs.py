@@ -88,7 +88,7 @@ def demonstration_examples(dataset_path: str | Path, k: int = 3, matcher=None, v
     """
     from narrated.demos.dataset import NVDDataset
     from narrated.demos.segment import segment
-    from narrated.detect import detections_from_boxes, match_goal, matcher_for_dataset
+    from narrated.detect import detections_from_boxes, matcher_for_dataset
     from narrated.language import ParseError, parse_goal
 
     dataset = NVDDataset(dataset_path)
@@ -106,15 +106,9 @@ def demonstration_examples(dataset_path: str | Path, k: int = 3, matcher=None, v
             except ParseError:
                 skipped["unparsed"] = skipped.get("unparsed", 0) + 1
                 continue
-            found = {}
             negative_frames = seg.negative_frames + later_negative_frames(seg, later_negatives)
-            for name, frames in (("negative", negative_frames), ("positive", seg.positive_frames)):
-                found[name] = []
-                for frame in frames:
-                    match = match_goal(goal.subject, goal.object, boxes.get(frame, []), matcher)
-                    if match is not None:
-                        found[name].append((seg.utterance, match[0].box, match[1].box, goal.relation,
-                                            f"{match[0].label}/{match[1].label}"))
+            found = {name: _matched_rows(seg.utterance, goal, frames, boxes, matcher)
+                     for name, frames in (("negative", negative_frames), ("positive", seg.positive_frames))}
             if not found["negative"] or not found["positive"]:
                 skipped["not detected"] = skipped.get("not detected", 0) + 1
                 continue
@@ -131,6 +125,19 @@ def demonstration_examples(dataset_path: str | Path, k: int = 3, matcher=None, v
         kept,
         skipped,
     )
+
+
+def _matched_rows(utterance: str, goal, frames, boxes: dict, matcher) -> list[tuple]:
+    """One row (sentence, subject box, object box, relation, labels) per frame of `frames` in which both the
+    goal's subject and object are found among that frame's `boxes`."""
+    from narrated.detect import match_goal
+
+    rows = []
+    for frame in frames:
+        match = match_goal(goal.subject, goal.object, boxes.get(frame, []), matcher)
+        if match is not None:
+            rows.append((utterance, match[0].box, match[1].box, goal.relation, f"{match[0].label}/{match[1].label}"))
+    return rows
 
 
 def hard_negative_pairs(demos: DemonstrationExamples, with_size: bool) -> PairSet:
