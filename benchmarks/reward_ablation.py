@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from narrated.reward.benchmark import demonstration_dataset, image_file
 from narrated.reward.detector import RewardDetector
 from narrated.reward.evaluation import BENCHMARK_VERSION, accuracy_by_relation
 from narrated.reward.finetune import Config, finetune
@@ -40,14 +41,14 @@ def run_variant(out: Path, cache: Path, seeds: int, pretrained: bool, overrides:
     """Table 1 averages (seen, unseen) of one variant, one value per seed."""
     averages: dict[str, list[float]] = {"seen": [], "unseen": []}
     for seed in range(seeds):
-        data = cache / f"nvd_seen_14v_seed{seed}"
+        data = demonstration_dataset(cache, 14, seed, progress=False)
         demos = demonstration_examples(data, videos=14, later_negatives=overrides.get("later_negatives", 0))
         config = replace(Config(data=data, out=out / "ablation" / "current", seed=seed, runs=None, progress=False,
                                 init=out / f"seed{seed}" / "pretrained" if pretrained else None), **overrides)
         finetune(config, demos=demos)
         detector = RewardDetector.load(config.out)
         for split in averages:
-            bench = BoxExamples.load(cache / f"benchmark_v{BENCHMARK_VERSION}_{split}_100_seed{seed}.npz")
+            bench = BoxExamples.load(image_file(cache, f"benchmark_v{BENCHMARK_VERSION}_{split}_100_seed{seed}"))
             scores, thresholds = detector.score_examples(bench)
             averages[split].append(accuracy_by_relation(scores > thresholds, bench)["avg"])
     return averages

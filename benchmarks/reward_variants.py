@@ -1,6 +1,6 @@
 """Fine-tuning variants of the relation module, scored on validation images and probes (not Table 1's).
 
-For each training seed: the 14 videos of ``CACHE/nvd_seen_14v_seed{seed}`` (the datasets `narrated
+For each training seed: the 14 videos of ``CACHE/nvd_seen_14v_seed{seed}_<tag>`` (the datasets `narrated
 benchmark rewards --cache CACHE` generates and reuses; made here when missing), fine-tuned from scratch
 (HardNeg-scratch) and, with ``--pretrained OUT``, from ``OUT/seed{seed}/pretrained`` (HardNeg); each
 checkpoint is scored by `benchmarks/reward_probe.py`'s validation images (benchmark seeds 50-52) and

@@ -20,6 +20,25 @@ from narrated.config.benchmark_rewards import Config
 ROWS = ("Pretrained", "RandomNeg", "HardNeg", "HardNeg-scratch", "Rule (2D boxes)")
 
 
+#: The code that makes a generated dataset, a static image set and the benchmark images: part of their cache
+#: names, so that editing it makes them again (whole packages: over-inclusive rather than stale).
+DATASET_SOURCES = ("narrated.demos", "narrated.sim", "narrated.language", "narrated.goals")
+IMAGE_SOURCES = ("narrated.reward.static", "narrated.reward.scenes", "narrated.reward.evaluation", "narrated.sim",
+                 "narrated.goals")
+
+
+def cache_tag(settings, sources: tuple[str, ...]) -> str:
+    """A short tag of the settings and of the source code that make a cached file: part of its name."""
+    from narrated.cachekeys import settings_digest, source_digest
+
+    return settings_digest({"settings": settings, "source": source_digest(*sources)})[:10]
+
+
+def image_file(cache: Path, stem: str) -> Path:
+    """The cache file of an image set named `stem` (its settings) made by the current `IMAGE_SOURCES`."""
+    return Path(cache) / f"{stem}_{cache_tag(stem, IMAGE_SOURCES)}.npz"
+
+
 def cached_examples(path: Path, build):
     """The `BoxExamples` saved at `path`, or ``build()``'s, saved there first."""
     from narrated.reward.scenes import BoxExamples
@@ -33,12 +52,15 @@ def cached_examples(path: Path, build):
 
 def demonstration_dataset(cache: Path, videos: int, seed: int, progress: bool) -> Path:
     """A generated training dataset of `videos` videos from seeds ``1000 * seed ...`` (cached)."""
+    from narrated.demos.format import FORMAT_VERSION
     from narrated.demos.generate import Config as GenerateConfig
     from narrated.demos.generate import generate_dataset
 
-    out = Path(cache) / f"nvd_seen_{videos}v_seed{seed}"
+    config = GenerateConfig(out=Path("."), videos=videos, seed=1000 * seed)
+    tag = cache_tag({"generate": config, "format": FORMAT_VERSION}, DATASET_SOURCES)
+    out = Path(cache) / f"nvd_seen_{videos}v_seed{seed}_{tag}"
     if not (out / "frames.parquet").is_file():
-        generate_dataset(GenerateConfig(out=out, videos=videos, seed=1000 * seed), progress=progress)
+        generate_dataset(replace(config, out=out), progress=progress)
     return out
 
 
@@ -57,7 +79,7 @@ def run_seed(config: Config, seed: int) -> dict:
     folder = Path(config.out) / f"seed{seed}"
     cache = Path(config.cache)
     cache.mkdir(parents=True, exist_ok=True)
-    static = cached_examples(cache / f"static_{config.images}_bias{config.bias}_seed{seed}.npz",
+    static = cached_examples(image_file(cache, f"static_{config.images}_bias{config.bias}_seed{seed}"),
                               lambda: build_static_set(config.images, seed, BiasModel.from_strength(config.bias),
                                                        progress=config.progress))
     pre = PretrainConfig(out=folder / "pretrained", images=config.images, bias=config.bias, seed=seed,
@@ -80,7 +102,8 @@ def run_seed(config: Config, seed: int) -> dict:
     checkpoints = {"Pretrained": pre.out, **{name: v.out for name, v in variants.items()}}
     results: dict = {}
     for split in ("seen", "unseen"):
-        bench = cached_examples(cache / f"benchmark_v{BENCHMARK_VERSION}_{split}_{config.per_relation}_seed{seed}.npz",
+        name = f"benchmark_v{BENCHMARK_VERSION}_{split}_{config.per_relation}_seed{seed}"
+        bench = cached_examples(image_file(cache, name),
                                  lambda split=split: build_benchmark(config.per_relation, seed, split,
                                                                      progress=config.progress))
         for name, path in checkpoints.items():
@@ -117,10 +140,11 @@ def bias_sweep(config: Config) -> list[dict]:
     rows = []
     cache = Path(config.cache)
     for seed in range(config.sweep_seeds):
-        bench = cached_examples(cache / f"benchmark_v{BENCHMARK_VERSION}_seen_{config.per_relation}_seed{seed}.npz",
+        name = f"benchmark_v{BENCHMARK_VERSION}_seen_{config.per_relation}_seed{seed}"
+        bench = cached_examples(image_file(cache, name),
                                  lambda seed=seed: build_benchmark(config.per_relation, seed, "seen"))
         for strength in config.sweep:
-            static = cached_examples(cache / f"static_{config.images}_bias{strength}_seed{seed}.npz",
+            static = cached_examples(image_file(cache, f"static_{config.images}_bias{strength}_seed{seed}"),
                                       lambda s=strength, seed=seed: build_static_set(
                                           config.images, seed, BiasModel.from_strength(s), progress=config.progress))
             out = Path(config.out) / "bias_sweep" / f"bias{strength}_seed{seed}"
