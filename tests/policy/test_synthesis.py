@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from narrated.policy.synthesis import GoalSynthesizer
 
@@ -30,3 +31,28 @@ def test_consensus_without_threshold_uses_the_top_quarter():
     scores = np.arange(8, dtype=float)  # top quarter: 6 and 7, centroid 6.5
     chosen = GoalSynthesizer(object(), select="consensus").choose("s", centres, scores)
     assert chosen in (6, 7)
+
+
+def test_learned_reward_is_zero_only_when_an_object_is_not_found():
+    # R_d's success is False when the detector cannot find the subject or the reference, and any other
+    # error of the scorer (an unparsable sentence, bad boxes) propagates instead of becoming a zero reward
+    from types import SimpleNamespace
+
+    from narrated.policy.rewards import LearnedReward
+    from narrated.reward.detector import ObjectNotFoundError
+
+    class Scorer:
+        def __init__(self, error):
+            self.error = error
+
+        def reward(self, view, sentence):
+            raise self.error
+
+    scene = SimpleNamespace(render=lambda segmentation: None)
+    episode = SimpleNamespace(task=SimpleNamespace(sentence="put the duck in the box"))
+    reward = LearnedReward.__new__(LearnedReward)
+    reward.scorer = Scorer(ObjectNotFoundError("put the duck in the box", "duck", []))
+    assert reward.success(scene, episode, 0, 1) is False
+    reward.scorer = Scorer(ValueError("3 subject boxes but 2 object boxes"))
+    with pytest.raises(ValueError, match="subject boxes"):
+        reward.success(scene, episode, 0, 1)

@@ -121,10 +121,12 @@ class LearnedReward:
         return self.synthesizer.goal(episode)
 
     def success(self, scene, episode, subject: int, container: int) -> bool:
+        from narrated.reward.detector import ObjectNotFoundError
+
         try:
             return bool(self.scorer.reward(scene.render(segmentation=True), episode.task.sentence))
-        except ValueError:  # the detector cannot find the subject or the container: no reward
-            return False
+        except ObjectNotFoundError:  # the detector cannot find the subject or the reference: no reward
+            return False  # (a sentence it cannot parse, or bad boxes, is a bug to see, not a zero reward)
 
 
 def load_detector() -> RelationScorer:
