@@ -36,7 +36,7 @@ class Command(NamedTuple):
 COMMANDS: dict[str, Command] = {
     "generate": Command("narrated.config.generate", "narrated.demos.generate:run"),
     "train-policy": Command("narrated.config.train_policy", "narrated.policy.train:run"),
-    "benchmark-policies": Command("narrated.policy.benchmark", "narrated.policy.benchmark:run"),
+    "benchmark-policies": Command("narrated.config.benchmark_policies", "narrated.policy.benchmark:run"),
     "instruct": Command("narrated.config.instruct", "narrated.policy.instruct:run"),
     "pretrain": Command("narrated.config.pretrain", "narrated.reward.pretrain:run"),
     "finetune": Command("narrated.config.finetune", "narrated.reward.finetune:run"),
@@ -46,7 +46,7 @@ COMMANDS: dict[str, Command] = {
     "export": Command("narrated.config.export", "narrated.demos.export:run"),
     "record": Command("narrated.config.record", "narrated.policy.record:run"),
     "detect": Command("narrated.config.detect", "narrated.detect.command:run"),
-    "reproduce": Command("narrated.report.reproduce", "narrated.report.reproduce:run"),
+    "reproduce": Command("narrated.config.reproduce", "narrated.report.reproduce:run"),
 }
 
 # Two-word commands, so that `narrated benchmark rewards` reads naturally.
@@ -165,8 +165,8 @@ def _usage_message(box: str, command: str | None) -> str:
 
 
 # tyro's refusal of a `Literal` option's value, said as `narrated.errors.one_of` says it.
-_CHOICE = re.compile(r"invalid choice '(?P<value>[^']*)' for argument '(?P<flag>--[\w.-]+)'\. "
-                     r"Expected one of \((?P<choices>[^)]*)\)\.")
+_CHOICE = re.compile(r"invalid choice '(?P<value>[^']*)' for argument '(?P<flag>--[\w.-]+)'\.\s*"
+                     r"Expected one of \((?P<choices>[^)]*)\)\s*\.")
 
 
 def _choice_message(match: re.Match) -> str:

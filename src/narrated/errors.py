@@ -230,7 +230,7 @@ def check_fields(config: Any) -> None:
         rule = FIELD_RULES.get(field.name)
         value = getattr(config, field.name)
         if rule is None and field.name in choices:
-            rule = ("choice", choices[field.name])
+            rule = ("literal", choices[field.name])
         if rule is None or value is None:
             continue
         _apply(field.name, value, *rule)
@@ -280,6 +280,11 @@ def _apply(name: str, value: Any, kind: str, argument: Any) -> None:
         if isinstance(value, str):
             one_of(name, value, argument)
         else:
+            non_empty(name, tuple(value), argument)
+    elif kind == "literal":  # a Literal field: each value one of the choices (an empty tuple is fine)
+        if isinstance(value, str):
+            one_of(name, value, argument)
+        elif len(value) > 0:
             non_empty(name, tuple(value), argument)
     elif kind == "units":
         for item in value:

@@ -65,12 +65,12 @@ CASES = [
     Case("tp-output-file", ("train-policy", "--output", "{file}"), 2, "is a file, not a folder"),
     Case("tp-runs-file", (*T, "--runs-dir", "{file}"), 2, "--runs-dir"),
     # benchmark policies
-    Case("bp-obs-lidar", (*BP, "--obs", "lidar"), 2, "--obs has unknown value(s) lidar"),
+    Case("bp-obs-lidar", (*BP, "--obs", "lidar"), 2, "--obs must be one of object, rgb; got 'lidar'"),
     Case("bp-obs-empty", (*BP, "--obs"), 2, "--obs is empty"),
     Case("bp-seeds-empty", (*BP, "--seeds"), 2, "--seeds is empty"),
     Case("bp-seeds-negative", (*BP, "--seeds", "-1"), 2, "--seeds must be at least 0"),
     Case("bp-seeds-repeated", (*BP, "--seeds", "0", "0"), 2, "--seeds repeats a seed"),
-    Case("bp-rewards-unknown", (*BP, "--rewards", "gold"), 2, "--rewards has unknown value(s) gold"),
+    Case("bp-rewards-unknown", (*BP, "--rewards", "gold"), 2, "--rewards must be one of oracle, learned; got 'gold'"),
     Case("bp-timesteps-0", (*BP, "--timesteps", "0"), 2, "--timesteps must be at least 1"),
     Case("bp-test-episodes-0", (*BP, "--test-episodes", "0"), 2, "--test-episodes must be at least 1"),
     Case("bp-workers-0", (*BP, "--workers", "0"), 2, "--workers must be at least 1"),
@@ -145,7 +145,8 @@ CASES = [
     Case("rec-seed-negative", ("record", "--out", "rec", "--random", "--seed", "-3"), 2, "--seed must be at least 0"),
     Case("rec-policy-missing", ("record", "--out", "rec", "--policy", "{missing}"), 2, "--policy"),
     # reproduce
-    Case("rep-force-unknown", ("reproduce", "--out", "rep", "--force", "nope"), 2, "--force names unknown stage"),
+    Case("rep-force-unknown", ("reproduce", "--out", "rep", "--force", "nope"), 2,
+         "--force must be one of data, rewards, figures"),
     Case("rep-seed-negative", ("reproduce", "--out", "rep", "--seed", "-1"), 2, "--seed must be at least 0"),
     Case("rep-out-file", ("reproduce", "--out", "{file}"), 2, "is a file, not a folder"),
 ]

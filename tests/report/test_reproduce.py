@@ -5,6 +5,7 @@ from dataclasses import replace
 
 import pytest
 
+from narrated.errors import ConfigError
 from narrated.report import reproduce
 from narrated.report.budget import DataBudget, make_budget
 
@@ -57,7 +58,7 @@ def test_budget_flags_and_the_built_in_budgets():
     assert quick.policies.benchmark.seeds == (5,) and full.policies.benchmark.seeds == (5, 6, 7)
     assert full.policies.benchmark.timesteps > quick.policies.benchmark.timesteps
     assert quick.relations.benchmark.task == "relations" and quick.policies.benchmark.task == "in"
-    with pytest.raises(reproduce.ConfigError, match="unknown stage"):
+    with pytest.raises(ConfigError, match="--force has unknown value"):
         reproduce.Config(force=("nope",))
 
 

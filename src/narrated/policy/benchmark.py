@@ -18,11 +18,10 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Literal
 
+from narrated.config.benchmark_policies import Config
 from narrated.errors import BenchmarkError, ConfigError
 from narrated.policy import table2b
-from narrated.policy.envs.tasks import RELATION_WEIGHTS
 from narrated.policy.table2b import cell, evaluate_in, load_scorer
 
 __all__ = ["BenchmarkError", "Config", "PolicyRun", "Table2", "measure", "plot_curves", "run", "table_rows"]
@@ -35,63 +34,6 @@ PAPER = {
 }
 NET_NAMES = {"object": "ObjectPolicyNet", "rgb": "RGBPolicyNet"}
 REWARD_NAMES = {"oracle": "R_gt", "learned": "R_d"}
-
-
-@dataclass(frozen=True)
-class Config:
-    """Reproduce Table 2: success of trained policies on seen and unseen objects."""
-
-    task: Literal["in", "relations"] = "in"
-    """"in": the paper's Table 2; "relations": Table 2b, one ObjectPolicyNet for all six relations per seed and
-    reward, success per relation, beside the "in" specialist (see `narrated.policy.table2b`)."""
-    relations_timesteps: int = 30_000
-    """--task relations: action selections per six-relation run (the specialist gets --timesteps)."""
-    specialist: bool = True
-    """--task relations: also train the "in" specialist (PlaceObject-v0) for the comparison."""
-    relation_weights: tuple[float, ...] | None = RELATION_WEIGHTS
-    """--task relations: sampling weights of in, on, behind, in front of, left of, right of (Table 2b's: in and on
-    twice as often; pass 1 1 1 1 1 1 for uniform)."""
-    detector: Path | None = None
-    """The reward detector folder of R_d (None: the one shipped in the package)."""
-    obs: tuple[str, ...] = ("object", "rgb")
-    """Networks to train: object (ObjectPolicyNet) and/or rgb (RGBPolicyNet)."""
-    rewards: tuple[str, ...] = ("oracle", "learned")
-    """Rewards: oracle (R_gt) and/or learned (R_d)."""
-    seeds: tuple[int, ...] = (0, 1, 2)
-    """Training seeds (mean +- spread over them)."""
-    timesteps: int = 8000
-    """Action selections per ObjectPolicyNet run."""
-    rgb_timesteps: int = 8000
-    """Action selections per RGBPolicyNet run."""
-    test_episodes: int = 200
-    """Test episodes per split and policy."""
-    curve_every: int = 2000
-    """Action selections between learning-curve points (0: no curves)."""
-    curve_episodes: int = 50
-    """Test episodes per learning-curve point."""
-    ablation: bool = False
-    """Also train ObjectPolicyNet with binary-only R_gt (the shaping ablation)."""
-    output: Path = Path("benchmarks/results/policy")
-    """Folder for table.csv, learning_curves.png and the trained policies."""
-    gradient_steps: int = 1
-    """Gradient steps per 5 action selections, ObjectPolicyNet runs (paper: 1; an override when > 1)."""
-    rgb_gradient_steps: int = 1
-    """Gradient steps per 5 action selections, RGBPolicyNet runs (paper: 1)."""
-    rgb_batch_size: int = 512
-    """Minibatch of RGBPolicyNet runs (paper: 512; a CPU override when smaller: a 512-image step takes ~2 s)."""
-    rgb_augment_shift: int = 0
-    """RGBPolicyNet runs: shift replayed images by up to this many pixels (DrQ-style; 0: off, the paper)."""
-    ablation_seeds: int = 0
-    """Seeds of the ablation (0: all of `seeds`)."""
-    workers: int = 1
-    """Runs trained at once, each in its own process (one torch thread each)."""
-    executor: str = "local"
-    """Where the runs train: "local" (a fresh process per run) or "ray" (one Ray task per run, 1 CPU; on a
-    multi-node cluster --output must be on a file system every node sees)."""
-    ray_address: str | None = None
-    """With --executor ray: "auto", "ray://host:10001", or None for a local Ray."""
-    shaping_scale: float | None = None
-    """Shaping return per metre gained towards the goal; None: the reward provider's (R_gt 20, R_d 5)."""
 
 
 CSV_HEADER = ["net", "reward", "shaped", "seed", "timesteps", "seen", "unseen", "train_s", "peak_rss_gb"]

@@ -14,9 +14,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-from narrated.policy.benchmark import Config as PolicyConfig
-from narrated.policy.envs.tasks import RELATION_WEIGHTS
-from narrated.reward.benchmark import Config as RewardConfig
+from narrated.config.benchmark_policies import RELATION_WEIGHTS
+from narrated.config.benchmark_policies import Config as PolicyConfig
+from narrated.config.benchmark_rewards import Config as RewardConfig
 
 #: Instructions the trained policy is shown carrying out in the report (the last two name unseen objects).
 INSTRUCTIONS = ("put the duck inside the red box", "place the lego in the blue bowl",

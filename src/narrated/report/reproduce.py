@@ -26,12 +26,11 @@ from functools import partial
 from pathlib import Path
 from typing import Literal
 
-from narrated.errors import ConfigError, check_fields, validate_on_init
+from narrated.config.reproduce import STAGES, Config
 from narrated.report.budget import Budget, DataBudget, PolicyBudget, make_budget
 from narrated.report.html import Table
 from narrated.report.results import DataResult, FiguresResult, ReportResult, RewardsResult, SectionResult
 
-STAGES = ("data", "rewards", "figures", "policies", "relations", "report")
 #: The modules whose code decides each stage's output (part of its cache key: editing them re-runs it).
 SOURCES = {
     "data": ("narrated.sim", "narrated.language", "narrated.goals", "narrated.demos.generate", "narrated.demos.format"),
@@ -42,38 +41,6 @@ SOURCES = {
     "report": (),
 }
 ESTIMATES_S = {"data": 150, "rewards": 240, "figures": 40, "policies": 300, "relations": 240, "report": 5}
-
-
-@dataclass(frozen=True)
-class Config:
-    """Reproduce the paper end to end and write an HTML report."""
-
-    out: Path = Path("outputs/reproduce")
-    """Folder for the stages' outputs (OUT/stages/...), shared caches (OUT/cache) and the report (OUT/report)."""
-    budget: Literal["quick", "full"] = "quick"
-    """quick: small budgets (about 15 minutes on 2 cores; the report states them); full: the paper's (3 seeds,
-    full training). --quick and --full are short for --budget quick / --budget full."""
-    force: tuple[str, ...] = ()
-    """Stages to redo even if cached: data, rewards, figures, policies, relations, report."""
-    seed: int = 0
-    """Base seed of every stage."""
-    executor: Literal["local", "ray"] = "local"
-    """Where the policy stages' runs train: local processes or one Ray task per run (same numbers)."""
-    ray_address: str | None = None
-    """With --executor ray: "auto", "ray://host:10001", or None for a local Ray."""
-
-    def __post_init__(self) -> None:
-        validate_on_init(self)
-
-    def validate(self) -> None:
-        """Raise `narrated.errors.ConfigError` for a setting out of range or inconsistent with another."""
-        from narrated.executors import check_executor
-
-        check_fields(self)
-        check_executor(self.executor, self.ray_address)
-        unknown = [name for name in self.force if name not in STAGES]
-        if unknown:
-            raise ConfigError(f"--force names unknown stage(s) {', '.join(unknown)}; stages are {', '.join(STAGES)}")
 
 
 def run(config: Config, budget: Budget | None = None) -> None:
