@@ -30,6 +30,7 @@ from narrated.reward.evaluation import accuracy_by_relation, build_benchmark
 from narrated.reward.finetune import Config, finetune
 from narrated.reward.pairs import demonstration_examples
 from narrated.reward.scenes import BoxExamples
+from narrated.seeds import reward_benchmark_video_seed
 
 VALIDATION_SEED = 50
 #: key -> (description, beside_distance in metres, beside_spread)
@@ -67,7 +68,8 @@ def main() -> None:
         for seed in range(args.seeds):
             tag = f"{distance[0]:g}-{distance[1]:g}_{spread:g}"
             data = args.cache / f"nvd_teacher_{tag}_{args.videos}v_seed{seed}"
-            generate_dataset(GenerateConfig(out=data, videos=args.videos, seed=1000 * seed, workers=args.workers,
+            generate_dataset(GenerateConfig(out=data, videos=args.videos, seed=reward_benchmark_video_seed(seed),
+                                            workers=args.workers,
                                             beside_distance=distance, beside_spread=spread), progress=False)
             demos = demonstration_examples(data, videos=args.videos)
             base = Config(data=data, out=args.out / "teacher_variants" / "current", seed=seed, runs=None,

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from narrated.config.choices import Executor
-from narrated.errors import check_fields, validate_on_init
+from narrated.errors import ConfigError, check_fields, flag, validate_on_init
 
 
 @dataclass(frozen=True)
@@ -54,5 +54,12 @@ class Config:
         """Raise `narrated.errors.ConfigError` for a setting out of range or inconsistent with another."""
         check_fields(self)
         from narrated.executors import check_executor
+        from narrated.seeds import MAX_BENCHMARK_SEEDS, MAX_BENCHMARK_VIDEOS
 
         check_executor(self.executor, self.ray_address)
+        for name, value, limit, why in (
+                ("videos", self.videos, MAX_BENCHMARK_VIDEOS, "two seeds' training datasets would share videos"),
+                ("seeds", self.seeds, MAX_BENCHMARK_SEEDS, "benchmark images would repeat the figures'"),
+                ("sweep_seeds", self.sweep_seeds, MAX_BENCHMARK_SEEDS, "benchmark images would repeat the figures'")):
+            if value > limit:
+                raise ConfigError(f"{flag(name)} must be at most {limit} here ({why}, narrated.seeds); got {value}")

@@ -27,9 +27,8 @@ from narrated.demos.perform import (  # noqa: F401  (speak_cues, write_video_rec
     write_video_record,
 )
 from narrated.errors import flag
+from narrated.seeds import EVAL_SEED_BASE  # noqa: F401  (re-exported)
 from narrated.storage import local_folder
-
-EVAL_SEED_BASE = 1_000_000
 
 
 def run(config: Config) -> None:

@@ -6,7 +6,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from narrated.policy.envs.place import TEST_SEED_START
+from narrated.seeds import TEST_SEED_START
 
 
 def evaluate(act: Callable, env, episodes: int = 200, seed_start: int = TEST_SEED_START) -> float:

@@ -94,8 +94,9 @@ def instruct(config: Config, scorer=None) -> dict:
     """
     import dataclasses
 
-    from narrated.policy.envs.place import TEST_SEED_START, PlaceObjectEnv
+    from narrated.policy.envs.place import PlaceObjectEnv
     from narrated.policy.video import record_rollout, save_rollout_video
+    from narrated.seeds import TEST_SEED_START
 
     task = task_from_sentence(config.sentence)  # the sentence's own errors first
     policy = load(config.policy)

@@ -72,7 +72,7 @@ def default_dataset_id(env_id: str, random: bool) -> str:
 
 
 def _collect(minari, config: Config, actor, obs_mode: str, dataset_id: str) -> dict[str, Any]:
-    from narrated.policy.envs.tasks import TEST_SEED_START
+    from narrated.seeds import TEST_SEED_START
 
     env = _make_env(config, obs_mode)
     collector = minari.DataCollector(env, step_data_callback=RecordStepData, record_infos=True,

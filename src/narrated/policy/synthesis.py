@@ -30,6 +30,7 @@ import math
 
 import numpy as np
 
+from narrated.seeds import SYNTHESIS_STREAM
 from narrated.sim.placement import disc_xy, footprint_corners, outside_footprint, over_top_xy
 
 #: A subject whose centre is this far inside the container's inner wall rests on its floor (m).
@@ -113,7 +114,7 @@ class GoalSynthesizer:
         scene.place(subject, (0.0, 0.0, 1.0), 0.0)
         low, high = scene.aabb(subject)
         half = (high - low) / 2
-        rng = np.random.default_rng([episode.seed, 7])
+        rng = np.random.default_rng([episode.seed, SYNTHESIS_STREAM])
         relation = episode.task.relation
         if relation == "in":
             return self._sample_in(scene, episode, reference, rng, half)

@@ -10,6 +10,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from narrated.config.train_policy import Config
+from narrated.seeds import train_env_seed
 
 
 @dataclass
@@ -39,7 +40,7 @@ def make_env_fn(config: Config, split: str = "seen", rank: int = 0):
         env = gym.make("narrated/PlaceObject-v0", obs_mode=config.obs, split=split, reward=config.reward,
                        shaped=config.shaped, synthesis_samples=config.synthesis_samples,
                        shaping_scale=config.shaping_scale, **config.env_kwargs())
-        env.reset(seed=config.seed * 1000 + rank)
+        env.reset(seed=train_env_seed(config.seed, rank))
         return Monitor(env, info_keywords=("is_success",))
 
     return make
@@ -112,7 +113,7 @@ def _with_scorer(config: Config, scorer):
         env = PlaceObjectEnv(obs_mode=config.obs, reward=config.reward, shaped=config.shaped, scorer=scorer,
                              synthesis_samples=config.synthesis_samples, shaping_scale=config.shaping_scale,
                              **config.env_kwargs())
-        env.reset(seed=config.seed * 1000)
+        env.reset(seed=train_env_seed(config.seed))
         return Monitor(env, info_keywords=("is_success",))
 
     return make

@@ -16,6 +16,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from narrated.config.benchmark_rewards import Config
+from narrated.seeds import reward_benchmark_video_seed
 
 ROWS = ("Pretrained", "RandomNeg", "HardNeg", "HardNeg-scratch", "Rule (2D boxes)")
 
@@ -56,7 +57,7 @@ def demonstration_dataset(cache: Path, videos: int, seed: int, progress: bool) -
     from narrated.demos.generate import Config as GenerateConfig
     from narrated.demos.generate import generate_dataset
 
-    config = GenerateConfig(out=Path("."), videos=videos, seed=1000 * seed)
+    config = GenerateConfig(out=Path("."), videos=videos, seed=reward_benchmark_video_seed(seed))
     tag = cache_tag({"generate": config, "format": FORMAT_VERSION}, DATASET_SOURCES)
     out = Path(cache) / f"nvd_seen_{videos}v_seed{seed}_{tag}"
     if not (out / "frames.parquet").is_file():

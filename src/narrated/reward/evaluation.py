@@ -21,6 +21,7 @@ import numpy as np
 
 from narrated.goals import RELATIONS
 from narrated.reward.scenes import BoxExamples, PairRenderer, negative_placements, references_for, subjects_for
+from narrated.seeds import BENCHMARK_SEED_BASE
 from narrated.sim import relations as rules
 from narrated.sim.assets import COLORS
 from narrated.sim.narration import narrate
@@ -28,8 +29,6 @@ from narrated.sim.placement import allowed_relations
 
 #: Bumped whenever the images change (cache files carry it): 2 = undecidable configurations redrawn.
 BENCHMARK_VERSION = 2
-#: Seeds of benchmark images start here (training data and `narrated generate` use smaller seeds).
-BENCHMARK_SEED_BASE = 2_000_000
 TABLE1_RELATIONS = ("in", "behind", "left of", "right of")
 #: The paper's Table 1 (seen objects), for comparison.
 PAPER_TABLE1 = {

@@ -34,11 +34,11 @@ def _plt():
 
 def retrieval_pool(count: int = 75, seed: int = 0):
     """`count` renders of an orange and a bowl in random relations: (rgb list, BoxExamples rows, truths)."""
-    from narrated.reward.evaluation import BENCHMARK_SEED_BASE
     from narrated.reward.scenes import PairRenderer
+    from narrated.seeds import BENCHMARK_SEED_BASE, RETRIEVAL_SEED_OFFSET
     from narrated.sim.assets import asset
 
-    rng = np.random.default_rng(BENCHMARK_SEED_BASE + 500 + seed)
+    rng = np.random.default_rng(BENCHMARK_SEED_BASE + RETRIEVAL_SEED_OFFSET + seed)
     renderer = PairRenderer((128, 128), seed)
     images, boxes, truths = [], [], []
     placements = ("in", "behind", "in front of", "left of", "right of", "random")
@@ -152,8 +152,9 @@ def draw_score_over_time(detectors: dict, dataset: Path, out: Path, segments: in
 
 def test_video(cache: Path) -> Path:
     """One generated video from the evaluation seeds (cached)."""
-    from narrated.demos.generate import EVAL_SEED_BASE, generate_dataset
     from narrated.demos.generate import Config as GenerateConfig
+    from narrated.demos.generate import generate_dataset
+    from narrated.seeds import EVAL_SEED_BASE
 
     out = Path(cache) / "nvd_test_video"
     if not (out / "frames.parquet").is_file():

@@ -35,6 +35,7 @@ from narrated.reward.pretrain import epoch_checkpointer, extra_words, run_folder
 from narrated.reward.scenes import BoxExamples
 from narrated.reward.train import TrainSettings, train
 from narrated.reward.vocab import Vocabulary
+from narrated.seeds import NARRATED_NEGATIVES_OFFSET
 from narrated.storage import fetch, staged
 
 __all__ = ["Config", "finetune", "grow_vocabulary", "initial_model", "negative_sampler", "run"]
@@ -92,7 +93,8 @@ def negative_sampler(config: Config, demos, model, vocab, static=None):
                                                                      config.seed))
         for count, scope in ((config.reference_negatives, "reference"), (config.any_negatives, "any")):
             if count > 0:
-                pairs = concatenate_pairs(pairs, narrated_negative_pairs(demos, with_size, count, config.seed + 1,
+                pairs = concatenate_pairs(pairs, narrated_negative_pairs(demos, with_size, count,
+                                                                         config.seed + NARRATED_NEGATIVES_OFFSET,
                                                                          scope=scope))
         sampler = fixed_sampler(pairs)
         if config.mined_negatives > 0:

@@ -16,10 +16,10 @@ from __future__ import annotations
 import numpy as np
 
 from narrated.reward.scenes import PLACEMENT_AREA, BoxExamples, PairRenderer, subjects_for
+from narrated.seeds import LARGE_IN_SMALL_OFFSET, PROBE_SEED_BASE
 from narrated.sim.assets import COLORS, AssetSpec, catalogue
 from narrated.sim.narration import narrate
 
-PROBE_SEED_BASE = 3_000_000
 #: Subjects whose largest table-plane extent (m) is at least this count as large (mug, teddy, can, ...).
 LARGE_SUBJECT = 0.05
 #: Containers whose inner footprint's smaller half-side (m) is at most this count as small.
@@ -105,11 +105,11 @@ def large_in_small_probe(per_pair: int = 8, seed: int = 0, split: str = "seen",
                          image_size: tuple[int, int] = (128, 128)) -> BoxExamples:
     """"in" positives of the split's large subjects (`LARGE_SUBJECT`) in its small containers
     (`SMALL_CONTAINER`; the split's smallest when none is), checked by the rule."""
-    rng = np.random.default_rng(PROBE_SEED_BASE + 100 + seed)
+    rng = np.random.default_rng(PROBE_SEED_BASE + LARGE_IN_SMALL_OFFSET + seed)
     containers = catalogue("container", split)
     small = [c for c in containers if min(c.dims[:2]) <= SMALL_CONTAINER] or [min(containers, key=lambda c: c.dims[0])]
     large = [s for s in subjects_for(split) if subject_extent(s) >= LARGE_SUBJECT]
-    renderer = PairRenderer(image_size, PROBE_SEED_BASE + 100 + seed)
+    renderer = PairRenderer(image_size, PROBE_SEED_BASE + LARGE_IN_SMALL_OFFSET + seed)
     rows = []
     try:
         for container in small:

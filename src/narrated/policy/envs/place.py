@@ -67,6 +67,7 @@ from narrated.policy.observations import (  # noqa: F401  (re-exported)
     relation_one_hot,
     workspace_camera,
 )
+from narrated.seeds import INSTRUCTION_STREAM
 
 BOX_SOURCES = ("projected", "render")
 #: Physics steps between two "drop" events of `PlaceObjectEnv.frame_hook` (the settle check interval).
@@ -336,7 +337,8 @@ class PlaceObjectEnv(gym.Env):
             task = episode.task
             subject = asset(task.subject)
             sentence = narrate(task.relation, (subject, task.subject_color or subject.default_color),
-                               (asset(task.reference), task.reference_color), np.random.default_rng([episode.seed, 8]))
+                               (asset(task.reference), task.reference_color),
+                               np.random.default_rng([episode.seed, INSTRUCTION_STREAM]))
         self._goal_vector = np.clip(self.embedder.relation_embedding(sentence), -1.0, 1.0).astype(np.float32)
         return sentence
 

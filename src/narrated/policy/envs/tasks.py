@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from narrated.goals import DIRECTIONAL, RELATIONS
+from narrated.seeds import RELATION_EPISODE_STREAM, TEST_SEED_START, VALIDATION_SEED_START  # noqa: F401  (re-exported)
 
 EPISODE_STEPS = 5
 HOLD_HEIGHT = 0.20
@@ -51,10 +52,6 @@ ACTIONS = ("forward", "backward", "left", "right")
 DIRECTIONS = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
 SUBJECTS = {"seen": ("cube", "ball", "orange", "lego", "mug", "duck"), "unseen": ("can", "domino", "teddy")}
 CONTAINERS = {"seen": ("box", "bowl"), "unseen": ("basket",)}
-TEST_SEED_START = 1_000_000_000
-#: Episodes from here are where settings are chosen (validation): training draws its seeds uniformly below
-#: `TEST_SEED_START`, so a few thousand training episodes meet a given validation seed with probability ~1e-5.
-VALIDATION_SEED_START = 500_000_000
 SPLITS = ("seen", "unseen")
 
 DIRECTIONAL_REFERENCES = {
@@ -203,7 +200,7 @@ def sample_relation_episode(seed: int, split: str = "seen", relations: tuple[str
                             weights: tuple[float, ...] | None = None, task: Task | None = None) -> Episode:
     """The six-relation family's episode of a seed (see the module docstring); `task` fixes the task."""
     _check_split(split)
-    rng = np.random.default_rng([seed, 6])
+    rng = np.random.default_rng([seed, RELATION_EPISODE_STREAM])
     task = task or sample_task(rng, split, relations, weights)
     for _ in range(200):
         xy, yaw = _region_pose(rng)
