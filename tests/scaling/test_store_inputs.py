@@ -130,6 +130,23 @@ def test_staged_uploads_only_a_finished_run_and_resumes_from_the_store(s3_server
     assert "config.json" not in store.files()
 
 
+def test_train_policy_writes_its_run_to_s3(s3_server, store_env, tmp_path, monkeypatch):
+    import narrated.policy.evaluate
+    from narrated.policy.checkpoint import load_policy
+
+    monkeypatch.setattr(narrated.policy.evaluate, "evaluate", lambda *a, **k: 0.0)  # the closing evaluation
+    url = _url(s3_server, "policies")
+    common = ["--timesteps", "40", "--learning-starts", "20", "--batch-size", "8", "--checkpoint-every", "20",
+              "--no-progress", "--runs-dir", str(tmp_path / "runs"), "--name", "tiny"]
+    main(["train-policy", "--output", str(tmp_path / "local"), *common])
+    main(["train-policy", "--output", url, *common])
+    store = Store(f"{url}/tiny", parse_options(s3_server["options"]))
+    local = _bytes(tmp_path / "local" / "tiny")
+    assert set(store.files()) == set(local) >= {"config.json", "model.safetensors", "resume/model.zip"}
+    assert store.fs.cat_file(store.path("model.safetensors")) == local["model.safetensors"]
+    assert load_policy(f"{url}/tiny").obs_mode == "object"
+
+
 def test_instruct_runs_a_policy_from_s3(s3_server, store_env, capsys):
     from narrated.policy.instruct import DEFAULT_POLICY
 
