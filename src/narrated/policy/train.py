@@ -6,11 +6,28 @@ Reads top to bottom: config, env and model setup (or resume), the learning loop 
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+import pickle
+import shutil
+import tempfile
+import time
+import zipfile
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
+import torch
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.utils import set_random_seed
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
 from narrated.config.train_policy import Config
+from narrated.policy.checkpoint import PolicyCheckpointError, load_policy, save_policy
+from narrated.policy.envs.place import EPISODE_STEPS, PlaceObjectEnv
+from narrated.policy.evaluate import evaluate, sb3_actor
+from narrated.policy.nets import PaperDQN, RandomShiftReplayBuffer, policy_kwargs, policy_name
+from narrated.policy.table2b import evaluate_relations
 from narrated.seeds import train_env_seed
+from narrated.storage import is_remote, local_folder, staged
 
 
 @dataclass
@@ -32,8 +49,9 @@ def make_env_fn(config: Config, split: str = "seen", rank: int = 0):
     """A picklable env factory for vectorised training."""
 
     def make():
+        # Runs in a SubprocVecEnv worker, which unpickles this closure by value: the env ids must be
+        # registered there, so the registering import stays here.
         import gymnasium as gym
-        from stable_baselines3.common.monitor import Monitor
 
         import narrated.policy.envs  # noqa: F401  (registers the ids)
 
@@ -49,15 +67,6 @@ def make_env_fn(config: Config, split: str = "seen", rank: int = 0):
 def train(config: Config, scorer=None, callbacks: list | None = None) -> TrainResult:
     """Train (or resume) a policy; see `Config`. `scorer` overrides the reward detector (tests); `callbacks`
     are further SB3 callbacks (e.g. Table 2b's per-relation learning curves)."""
-    import time
-
-    import torch
-    from stable_baselines3.common.utils import set_random_seed
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
-
-    from narrated.policy.checkpoint import save_policy
-    from narrated.policy.nets import PaperDQN, RandomShiftReplayBuffer, policy_kwargs, policy_name
-
     if config.torch_threads is not None:
         torch.set_num_threads(config.torch_threads)
     set_random_seed(config.seed)
@@ -106,10 +115,6 @@ def train(config: Config, scorer=None, callbacks: list | None = None) -> TrainRe
 
 def _with_scorer(config: Config, scorer):
     def make():
-        from stable_baselines3.common.monitor import Monitor
-
-        from narrated.policy.envs.place import PlaceObjectEnv
-
         env = PlaceObjectEnv(obs_mode=config.obs, reward=config.reward, shaped=config.shaped, scorer=scorer,
                              synthesis_samples=config.synthesis_samples, shaping_scale=config.shaping_scale,
                              **config.env_kwargs())
@@ -120,11 +125,6 @@ def _with_scorer(config: Config, scorer):
 
 
 def _callbacks(config: Config, out: Path, scorer):
-    from stable_baselines3.common.callbacks import BaseCallback, CallbackList
-
-    from narrated.policy.envs.place import EPISODE_STEPS, PlaceObjectEnv
-    from narrated.policy.evaluate import evaluate, sb3_actor
-
     curve: list[tuple[int, float]] = []
 
     class LearningCurve(BaseCallback):
@@ -158,9 +158,6 @@ def _callbacks(config: Config, out: Path, scorer):
 def save_resume(model, out: Path) -> Path:
     """Write SB3's model and replay buffer as ``out/resume``, swapped in whole (SB3 writes in place): a kill
     at any moment leaves the previous checkpoint or the new one, never a half-written file."""
-    import shutil
-    import tempfile
-
     out.mkdir(parents=True, exist_ok=True)
     partial = Path(tempfile.mkdtemp(prefix=".resume.partial-", dir=out))
     model.save(partial / "model.zip")
@@ -178,8 +175,6 @@ def save_resume(model, out: Path) -> Path:
 def resume_folder(out: Path) -> Path | None:
     """The newest complete resume checkpoint: ``out/resume``, or ``out/.resume.old`` if a kill came between
     `save_resume`'s two renames; None if there is none. Stale partial folders are removed."""
-    import shutil
-
     for stale in Path(out).glob(".resume.partial-*"):
         shutil.rmtree(stale, ignore_errors=True)
     for folder in (Path(out) / "resume", Path(out) / ".resume.old"):
@@ -190,12 +185,6 @@ def resume_folder(out: Path) -> Path | None:
 
 def load_resume(folder: Path, env, tensorboard_log: str):
     """The SB3 model (and replay buffer) saved by `save_resume`; a corrupt one is refused with what to do."""
-    import pickle
-    import zipfile
-
-    from narrated.policy.checkpoint import PolicyCheckpointError
-    from narrated.policy.nets import PaperDQN
-
     try:
         model = PaperDQN.load(folder / "model.zip", env=env, tensorboard_log=tensorboard_log)
         if (folder / "replay_buffer.pkl").is_file():
@@ -213,10 +202,6 @@ def _jsonable(config: Config) -> dict:
 def run(config: Config) -> None:
     """The `narrated train-policy` command; a store URL as --output: this run's folder is written locally
     (resuming from what the store holds) and uploaded when it is done (`narrated.storage.staged`)."""
-    from dataclasses import replace
-
-    from narrated.storage import is_remote, local_folder, staged
-
     if not is_remote(config.output):
         return _run(replace(config, output=local_folder(config.output)))
     with staged(f"{str(config.output).rstrip('/')}/{config.run_name()}", what="--output") as out:
@@ -224,17 +209,10 @@ def run(config: Config) -> None:
 
 
 def _run(config: Config) -> None:
-    from narrated.policy.envs.place import PlaceObjectEnv
-    from narrated.policy.evaluate import evaluate
-
     result = train(config)
     print(f"saved {result.policy_dir} after {result.wall_s:.0f} s")
-    from narrated.policy.checkpoint import load_policy
-
     policy = load_policy(result.policy_dir)
     if config.task == "relations":
-        from narrated.policy.table2b import evaluate_relations
-
         measured = evaluate_relations(policy.act, config.obs, 30, goal_encoding=policy.goal_encoding)
         for (relation, split), success in measured.items():
             print(f"test success ({relation}, {split}, 30 episodes): {success:.2f}")
