@@ -13,8 +13,8 @@ from __future__ import annotations
 from typing import Any
 
 from narrated.config.export import Config
-
-FORMATS = ("lerobot",)
+from narrated.demos.lerobot_export import export_lerobot
+from narrated.errors import check_fields
 
 
 def run(config: Config) -> None:
@@ -37,11 +37,6 @@ def export(config: Config) -> dict[str, Any]:
         narrated.demos.lerobot.LeRobotError: `out` holds files, or the dataset cannot be represented.
         narrated.demos.format.DatasetError: `data` is not a readable dataset.
     """
-    from narrated.demos.lerobot_export import export_lerobot
-
-    if config.format not in FORMATS:  # tyro checks the Literal; API callers may pass anything
-        from narrated.errors import ConfigError
-
-        raise ConfigError(f"--format must be one of {', '.join(FORMATS)}; got {config.format!r}")
+    check_fields(config)  # the Literal --format too: tyro checks it on the command line only
     config.validate()
     return export_lerobot(config.data, config.out, config.overwrite, config.keyframe_interval)

@@ -8,17 +8,16 @@ needs (first/last `k` of each demonstration and every `stride`-th frame inside i
 
 from __future__ import annotations
 
+import time
+
 from narrated.config.detect import Config
+from narrated.demos.format import DatasetError
+from narrated.detect.owl import build_detector
+from narrated.detect.video import detect_dataset
 
 
 def run(config: Config) -> None:
     """Detect, rewrite the frame tables, print a summary; bad input exits with one line."""
-    import time
-
-    from narrated.demos.format import DatasetError
-    from narrated.detect.owl import build_detector
-    from narrated.detect.video import detect_dataset
-
     started = time.perf_counter()
     try:
         detector = build_detector(config.detector, config.detector_threshold, config.batch_size, config.device)

@@ -7,9 +7,20 @@ reward detector said, and optionally writes a video of the rollout.
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 from narrated.config.instruct import Config, InstructionError
+from narrated.goals import RELATIONS
+from narrated.language import ParseError, parse_goal
+from narrated.policy.checkpoint import load_policy
+from narrated.policy.envs.place import ACTIONS, PlaceObjectEnv
+from narrated.policy.envs.tasks import RELATION_ASSETS, Task
+from narrated.policy.rewards import load_detector
+from narrated.policy.video import record_rollout, save_rollout_video
+from narrated.seeds import TEST_SEED_START
+from narrated.sim.assets import color_in, lookup
+from narrated.storage import fetch
 
 #: The multi-relation R_d policy shipped in the package (`narrated train-policy --task relations --reward learned`).
 DEFAULT_POLICY = Path(__file__).parent / "default"
@@ -17,8 +28,6 @@ DEFAULT_POLICY = Path(__file__).parent / "default"
 
 def _supported(relation: str) -> tuple[set[str], set[str]]:
     """(references, subjects) the env has for a relation, over both splits."""
-    from narrated.policy.envs.tasks import RELATION_ASSETS
-
     references, subjects = set(), set()
     for split_references, split_subjects in RELATION_ASSETS[relation].values():
         references |= set(split_references)
@@ -38,11 +47,6 @@ def task_from_sentence(sentence: str, relations: tuple[str, ...] | None = None):
             lacks, or objects the task family does not have for that relation; the message lists what is
             supported.
     """
-    from narrated.goals import RELATIONS
-    from narrated.language import ParseError, parse_goal
-    from narrated.policy.envs.tasks import Task
-    from narrated.sim.assets import color_in, lookup
-
     try:
         goal = parse_goal(sentence)
     except ParseError as error:
@@ -70,9 +74,6 @@ def task_from_sentence(sentence: str, relations: tuple[str, ...] | None = None):
 
 def load(path: Path | None):
     """The policy at `path` (the shipped default if None), or an `InstructionError` that says how to get one."""
-    from narrated.policy.checkpoint import load_policy
-    from narrated.storage import fetch
-
     path = DEFAULT_POLICY if path is None else fetch(path, what="--policy")
     if not (path / "config.json").exists():
         if path == DEFAULT_POLICY:
@@ -92,12 +93,6 @@ def instruct(config: Config, scorer=None) -> dict:
     With ``config.video`` the rollout is recorded by `narrated.policy.video` (viewing camera, the arm's
     path interpolated, the instruction and the outcome on the frames); the outcome is the same either way.
     """
-    import dataclasses
-
-    from narrated.policy.envs.place import PlaceObjectEnv
-    from narrated.policy.video import record_rollout, save_rollout_video
-    from narrated.seeds import TEST_SEED_START
-
     task = task_from_sentence(config.sentence)  # the sentence's own errors first
     policy = load(config.policy)
     task_from_sentence(config.sentence, policy.relations)
@@ -121,8 +116,6 @@ def instruct(config: Config, scorer=None) -> dict:
 def _detector_verdict(env, task, scorer):
     if scorer is None:
         try:
-            from narrated.policy.rewards import load_detector
-
             scorer = load_detector()
         except Exception as error:  # noqa: BLE001  (report, don't fail the rollout)
             return f"unavailable ({error})"
@@ -134,8 +127,6 @@ def _detector_verdict(env, task, scorer):
 
 def run(config: Config) -> None:
     """The `narrated instruct` command."""
-    from narrated.policy.envs.place import ACTIONS
-
     result = instruct(config)  # an InstructionError is one line from the CLI's error boundary
     print(f"instruction: {result['sentence']}")
     print(f"actions: {', '.join(ACTIONS[a] for a in result['actions'])}")

@@ -25,9 +25,18 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
+import numpy as np
+
+import narrated.policy.envs  # noqa: F401  (registers the narrated/ env ids)
+from narrated import __version__
 from narrated.config.record import Config
 from narrated.errors import ConfigError, NarratedError
 from narrated.folders import check_out, staged_folder
+from narrated.policy.checkpoint import load_policy
+from narrated.policy.envs import PLACE_OBJECT_ID, PLACE_RELATION_ID
+from narrated.policy.envs.place import ACTIONS
+from narrated.seeds import TEST_SEED_START
 
 
 class RecordError(NarratedError):
@@ -72,8 +81,6 @@ def default_dataset_id(env_id: str, random: bool) -> str:
 
 
 def _collect(minari, config: Config, actor, obs_mode: str, dataset_id: str) -> dict[str, Any]:
-    from narrated.seeds import TEST_SEED_START
-
     env = _make_env(config, obs_mode)
     collector = minari.DataCollector(env, step_data_callback=RecordStepData, record_infos=True,
                                      data_format="arrow", jpeg_encoding=False)
@@ -96,10 +103,6 @@ def _collect(minari, config: Config, actor, obs_mode: str, dataset_id: str) -> d
 
 
 def _create(collector, config: Config, env, obs_mode: str, dataset_id: str) -> None:
-    import gymnasium as gym
-
-    from narrated import __version__
-
     collector.create_dataset(
         dataset_id=dataset_id,
         eval_env=env.spec,
@@ -133,17 +136,11 @@ class RecordStepData:
 
 
 def _make_env(config: Config, obs_mode: str):
-    import gymnasium as gym
-
-    import narrated.policy.envs  # noqa: F401  (registers the narrated/ env ids)
-
     if config.env_id not in gym.registry:
         known = ", ".join(sorted(k for k in gym.registry if k.startswith("narrated/")))
         raise ConfigError(f"--env-id {config.env_id!r} is not a registered env; the narrated ones are {known}")
     extra = {}
     if not config.random and config.policy is not None and config.env_id != "narrated/PlaceObject-v0":
-        from narrated.policy.checkpoint import load_policy
-
         encoding = load_policy(config.policy).goal_encoding  # an embedding policy needs embedded instructions
         extra = {"goal_encoding": encoding} if encoding != "onehot" else {}
     return gym.make(config.env_id, obs_mode=obs_mode, split=config.split, reward=config.reward, **extra)
@@ -151,17 +148,10 @@ def _make_env(config: Config, obs_mode: str):
 
 def _actor(config: Config):
     """(the function from observation to action, the observation mode, the env id)."""
-    from narrated.policy.envs import PLACE_OBJECT_ID, PLACE_RELATION_ID
-
     if config.random:
-        import numpy as np
-
-        from narrated.policy.envs.place import ACTIONS
-
         rng = np.random.default_rng(config.seed)
         return (lambda observation: int(rng.integers(len(ACTIONS)))), config.obs or "object", \
             config.env_id or PLACE_OBJECT_ID
-    from narrated.policy.checkpoint import load_policy
 
     policy = load_policy(config.policy)
     if config.obs is not None and config.obs != policy.obs_mode:

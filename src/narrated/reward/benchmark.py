@@ -15,7 +15,26 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
+
+from narrated.cachekeys import settings_digest, source_digest
 from narrated.config.benchmark_rewards import Config
+from narrated.demos.format import FORMAT_VERSION
+from narrated.demos.generate import Config as GenerateConfig
+from narrated.demos.generate import generate_dataset
+from narrated.executors import Resources, make_executor
+from narrated.reward.detector import RewardDetector
+from narrated.reward.evaluation import BENCHMARK_VERSION, accuracy_by_relation, build_benchmark
+from narrated.reward.figures import draw_all
+from narrated.reward.finetune import Config as FinetuneConfig
+from narrated.reward.finetune import finetune
+from narrated.reward.pairs import demonstration_examples
+from narrated.reward.pretrain import Config as PretrainConfig
+from narrated.reward.pretrain import pretrain
+from narrated.reward.report import print_tables, write_outputs
+from narrated.reward.rule import rule_predictions
+from narrated.reward.scenes import BoxExamples
+from narrated.reward.static import BiasModel, build_static_set
 from narrated.seeds import reward_benchmark_video_seed
 
 ROWS = ("Pretrained", "RandomNeg", "HardNeg", "HardNeg-scratch", "Rule (2D boxes)")
@@ -30,8 +49,6 @@ IMAGE_SOURCES = ("narrated.reward.static", "narrated.reward.scenes", "narrated.r
 
 def cache_tag(settings, sources: tuple[str, ...]) -> str:
     """A short tag of the settings and of the source code that make a cached file: part of its name."""
-    from narrated.cachekeys import settings_digest, source_digest
-
     return settings_digest({"settings": settings, "source": source_digest(*sources)})[:10]
 
 
@@ -42,8 +59,6 @@ def image_file(cache: Path, stem: str) -> Path:
 
 def cached_examples(path: Path, build):
     """The `BoxExamples` saved at `path`, or ``build()``'s, saved there first."""
-    from narrated.reward.scenes import BoxExamples
-
     if path.is_file():
         return BoxExamples.load(path)
     examples = build()
@@ -53,10 +68,6 @@ def cached_examples(path: Path, build):
 
 def demonstration_dataset(cache: Path, videos: int, seed: int, progress: bool) -> Path:
     """A generated training dataset of `videos` videos from seeds ``1000 * seed ...`` (cached)."""
-    from narrated.demos.format import FORMAT_VERSION
-    from narrated.demos.generate import Config as GenerateConfig
-    from narrated.demos.generate import generate_dataset
-
     config = GenerateConfig(out=Path("."), videos=videos, seed=reward_benchmark_video_seed(seed))
     tag = cache_tag({"generate": config, "format": FORMAT_VERSION}, DATASET_SOURCES)
     out = Path(cache) / f"nvd_seen_{videos}v_seed{seed}_{tag}"
@@ -67,16 +78,6 @@ def demonstration_dataset(cache: Path, videos: int, seed: int, progress: bool) -
 
 def run_seed(config: Config, seed: int) -> dict:
     """Train every row of one seed; returns {row: {split: {relation: accuracy}}}."""
-    from narrated.reward.detector import RewardDetector
-    from narrated.reward.evaluation import BENCHMARK_VERSION, accuracy_by_relation, build_benchmark
-    from narrated.reward.finetune import Config as FinetuneConfig
-    from narrated.reward.finetune import finetune
-    from narrated.reward.pairs import demonstration_examples
-    from narrated.reward.pretrain import Config as PretrainConfig
-    from narrated.reward.pretrain import pretrain
-    from narrated.reward.rule import rule_predictions
-    from narrated.reward.static import BiasModel, build_static_set
-
     folder = Path(config.out) / f"seed{seed}"
     cache = Path(config.cache)
     cache.mkdir(parents=True, exist_ok=True)
@@ -120,8 +121,6 @@ def _seed_job(job: tuple[Config, int]) -> dict:
 
 def run_seeds(config: Config) -> list[dict]:
     """`run_seed` for seeds 0 .. --seeds - 1 through the --executor, one unit per seed; results in seed order."""
-    from narrated.executors import Resources, make_executor
-
     jobs = [(config, seed) for seed in range(config.seeds)]
     results: dict[int, dict] = {}
     with make_executor(config.executor, config.workers, config.ray_address) as executor:
@@ -132,12 +131,6 @@ def run_seeds(config: Config) -> list[dict]:
 
 def bias_sweep(config: Config) -> list[dict]:
     """Pretrained accuracy (seen benchmark) at each bias strength; one row per (strength, seed)."""
-    from narrated.reward.detector import RewardDetector
-    from narrated.reward.evaluation import BENCHMARK_VERSION, accuracy_by_relation, build_benchmark
-    from narrated.reward.pretrain import Config as PretrainConfig
-    from narrated.reward.pretrain import pretrain
-    from narrated.reward.static import BiasModel, build_static_set
-
     rows = []
     cache = Path(config.cache)
     for seed in range(config.sweep_seeds):
@@ -159,8 +152,6 @@ def bias_sweep(config: Config) -> list[dict]:
 
 def summarise(per_seed: list[dict]) -> list[dict]:
     """Long-format rows: model, split, relation, mean, std, per-seed values."""
-    import numpy as np
-
     rows = []
     for name in ROWS:
         for split in ("seen", "unseen"):
@@ -173,16 +164,12 @@ def summarise(per_seed: list[dict]) -> list[dict]:
 
 def run(config: Config) -> None:
     """Run the benchmark, print the tables, write CSV and PNG files."""
-    from narrated.reward.report import print_tables, write_outputs
-
     began = time.perf_counter()
     Path(config.out).mkdir(parents=True, exist_ok=True)
     per_seed = run_seeds(config)
     sweep = bias_sweep(config) if config.sweep else []
     rows = summarise(per_seed)
     if config.figures:
-        from narrated.reward.figures import draw_all
-
         draw_all(Path(config.out) / "seed0" / "pretrained", Path(config.out) / "seed0" / "hardneg", Path(config.out),
                  cache=Path(config.cache))
     elapsed = time.perf_counter() - began
