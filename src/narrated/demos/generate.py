@@ -19,22 +19,30 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+import pyarrow as pa
+import pyarrow.parquet as pq
+from rich.console import Console
+from tqdm import tqdm
+
+from narrated import __version__
 from narrated.config.generate import Config
+from narrated.demos.format import atomic_path, write_info, write_json, write_table
 from narrated.demos.perform import (  # noqa: F401  (speak_cues, write_video_record importable from here as before)
     speak_cues,
     teacher_config,
     video_id,
     write_video_record,
 )
-from narrated.errors import flag
+from narrated.errors import PathError, flag
+from narrated.executors import Resources, make_executor
 from narrated.seeds import EVAL_SEED_BASE  # noqa: F401  (re-exported)
-from narrated.storage import local_folder
+from narrated.sim import TabletopScene
+from narrated.sim.camera import Camera
+from narrated.storage import is_remote, local_folder, open_store
 
 
 def run(config: Config) -> None:
     """Generate the dataset and print a summary."""
-    from rich.console import Console
-
     summary = generate_dataset(config)
     Console().print(
         f"[bold]{config.out}[/]: {summary['videos']} videos, {summary['demonstrations']} demonstrations, "
@@ -46,14 +54,8 @@ def run(config: Config) -> None:
 
 def generate_dataset(config: Config, progress: bool = True) -> dict[str, Any]:
     """Generate (or finish) a dataset folder; returns counts and the success rate of the teacher."""
-    from tqdm import tqdm
-
-    from narrated.demos.format import write_info
-
     if config.audio and shutil.which("espeak-ng") is None:
         raise RuntimeError("--audio needs espeak-ng: install it (Debian: apt-get install espeak-ng)")
-    from narrated.executors import Resources, make_executor
-    from narrated.storage import is_remote
 
     if is_remote(config.out):
         return _generate_to_store(config, progress)
@@ -106,9 +108,6 @@ def claim_folder(root: Path, config: Config) -> None:
         narrated.errors.PathError: --out holds other files, or a dataset made with other settings (and
             not `Config.overwrite`).
     """
-    from narrated.demos.format import write_json
-    from narrated.errors import PathError
-
     wanted = json.loads(json.dumps({k: getattr(config, k) for k in SETTINGS}))
     previous = _previous_settings(root)
     if previous is None and root.is_dir() and any(p.name not in DATASET_ENTRIES for p in root.iterdir()):
@@ -162,7 +161,6 @@ def _worker_job(job) -> None:
     config, root, seed = job
     if isinstance(root, str):  # a store URL: make the video in a scratch folder, then upload it
         return _store_job(config, root, seed)
-    from narrated.sim import TabletopScene
 
     _remove_stale(root, video_id(seed))  # a retried task clears what its killed attempt left
 
@@ -174,8 +172,6 @@ def _worker_job(job) -> None:
 
 def _store_job(config: Config, url: str, seed: int) -> None:
     """Make video `seed` in a local scratch folder and upload its files atomically, the record last."""
-    from narrated.storage import open_store
-
     store = open_store(url, config.storage_options)
     with tempfile.TemporaryDirectory(prefix="narrated-video-") as scratch:
         _worker_job((config, Path(scratch), seed))
@@ -186,12 +182,6 @@ def _store_job(config: Config, url: str, seed: int) -> None:
 def _generate_to_store(config: Config, progress: bool) -> dict[str, Any]:
     """`generate_dataset` for a store URL: the workers upload each video; the dataset-wide files are
     assembled here in a scratch folder from the uploaded records and frame tables, then uploaded."""
-    from tqdm import tqdm
-
-    from narrated.demos.format import write_info
-    from narrated.executors import Resources, make_executor
-    from narrated.storage import open_store
-
     store = open_store(config.out, config.storage_options)
     seeds = [config.seed + k for k in range(config.videos)]
     with tempfile.TemporaryDirectory(prefix="narrated-generate-") as scratch:
@@ -218,8 +208,6 @@ def _generate_to_store(config: Config, progress: bool) -> dict[str, Any]:
 
 def _claim_store(store, config: Config, staging: Path) -> None:
     """`claim_folder` for a store: the store's settings are checked in `staging`; --overwrite deletes there."""
-    from narrated.errors import PathError
-
     files = store.files()
     names = {rel.split("/", 1)[0] for rel in files}
     if "meta" not in names and names - set(DATASET_ENTRIES):
@@ -244,11 +232,6 @@ def _claim_store(store, config: Config, staging: Path) -> None:
 
 
 def _assemble(root: Path, episodes: list[dict[str, Any]]) -> None:
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    from narrated.demos.format import atomic_path, write_table
-
     with atomic_path(root / "meta" / "episodes.jsonl") as tmp:
         tmp.write_text("".join(json.dumps(e, sort_keys=True) + "\n" for e in episodes), encoding="utf-8")
     tables = [pq.read_table(root / "frames" / f"{e['video_id']}.parquet") for e in episodes]
@@ -256,9 +239,6 @@ def _assemble(root: Path, episodes: list[dict[str, Any]]) -> None:
 
 
 def _info(config: Config) -> dict[str, Any]:
-    from narrated import __version__
-    from narrated.sim.camera import Camera
-
     camera = Camera(config.image_size, config.image_size)
     return {
         "generator": "narrated generate",
