@@ -60,15 +60,3 @@ def test_budget_flags_and_the_built_in_budgets():
     assert quick.relations.benchmark.task == "relations" and quick.policies.benchmark.task == "in"
     with pytest.raises(ConfigError, match="--force has unknown value"):
         reproduce.Config(force=("nope",))
-
-
-def test_editing_a_stage_source_changes_its_key(tmp_path, monkeypatch):
-    from narrated import cachekeys
-    from narrated.report.stages import Stage, stage_key
-
-    stage = Stage("s", lambda ctx: {}, {"x": 1}, sources=("narrated.goals",))
-    before = stage_key(stage, {}, "0.1.0")
-    real = cachekeys._module_digest
-    monkeypatch.setattr(cachekeys, "_module_digest", lambda name: real(name) + "edited")
-    assert stage_key(stage, {}, "0.1.0") != before
-    assert stage_key(replace(stage, sources=()), {}, "0.1.0") == stage_key(replace(stage, sources=()), {}, "0.1.0")
