@@ -18,7 +18,9 @@ Two backends sit behind `parse`:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import get_args
 
+from narrated.config.choices import ParserBackend
 from narrated.errors import NarratedError
 from narrated.goals import RELATIONS, Goal
 from narrated.language import lexicon
@@ -31,7 +33,7 @@ from narrated.language.relations import (
 )
 from narrated.language.tokenize import clause_breaks, tokenize
 
-BACKENDS = ("rule", "spacy", "auto")
+BACKENDS: tuple[str, ...] = get_args(ParserBackend)
 
 Span = tuple[int, int]
 
@@ -93,7 +95,7 @@ class ParsedGoal:
         return " ".join(self.tokens[span[0] : span[1]])
 
 
-def parse(sentence: str, backend: str = "rule") -> ParsedGoal:
+def parse(sentence: str, backend: ParserBackend = "rule") -> ParsedGoal:
     """Parse a narration utterance into a goal and the token spans of its parts.
 
     Args:
@@ -129,7 +131,7 @@ def parse(sentence: str, backend: str = "rule") -> ParsedGoal:
     raise ValueError(f"unknown parser backend {backend!r}; choose one of {', '.join(BACKENDS)}")
 
 
-def parse_goal(sentence: str, backend: str = "rule") -> Goal:
+def parse_goal(sentence: str, backend: ParserBackend = "rule") -> Goal:
     """The goal of an utterance: ``parse(sentence, backend).goal``."""
     return parse(sentence, backend).goal
 

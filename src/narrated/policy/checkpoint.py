@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from narrated.config.choices import GoalEncoding, ObsMode, Task
 from narrated.errors import NarratedError
 
 #: 2: the object observation grew from 16 to 20 features (table-plane offsets); version-1 object policies do not load.
@@ -42,10 +43,10 @@ class Policy:
     """
 
     q_net: object
-    obs_mode: str
+    obs_mode: ObsMode
     config: dict
-    task: str = "in"
-    goal_encoding: str = "onehot"
+    task: Task = "in"
+    goal_encoding: GoalEncoding = "onehot"
     goal_features: int = 0
 
     @property
@@ -78,8 +79,8 @@ class Policy:
             return int(self.q_net(tensor).argmax(dim=1)[0])
 
 
-def save_policy(model, directory: str | Path, obs_mode: str, config: dict, task: str = "in",
-                goal_encoding: str = "onehot", goal_features: int = 0) -> Path:
+def save_policy(model, directory: str | Path, obs_mode: ObsMode, config: dict, task: Task = "in",
+                goal_encoding: GoalEncoding = "onehot", goal_features: int = 0) -> Path:
     """Write the model's Q network and its configuration to `directory`.
 
     `task` is "in" or "relations"; a "relations" policy also records how it is told the goal

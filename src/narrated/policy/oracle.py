@@ -14,6 +14,7 @@ import itertools
 
 import numpy as np
 
+from narrated.config.choices import ObsMode, Split
 from narrated.policy.envs.place import EPISODE_STEPS, release_offsets
 
 #: Release points farther than this (m, horizontally) from the goal point are not tried, per relation
@@ -52,7 +53,7 @@ def plan(env, max_tries: int = 64) -> tuple[tuple[int, ...], bool, int]:
     return tuple(int(a) for a in ALL_SEQUENCES[order[0]]), False, len(order)
 
 
-def oracle_success_rate(split: str, seeds, obs_mode: str = "object", relations: tuple[str, ...] | None = None,
+def oracle_success_rate(split: Split, seeds, obs_mode: ObsMode = "object", relations: tuple[str, ...] | None = None,
                         task=None) -> dict:
     """Plan and then execute (through `env.step`) the oracle's sequence on each seed; the measured ceiling.
 

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from narrated.config.choices import ParserBackend
 from narrated.detect.base import Detection, SegmentationDetector, detect_goal
 from narrated.detect.matching import PhraseMatcher, match_goal
 from narrated.errors import NarratedError
@@ -61,7 +62,7 @@ class RewardDetector:
     """
 
     def __init__(self, model, vocab, config: dict[str, Any] | None = None, detector=None, matcher=None,
-                 parser: str = "rule") -> None:
+                 parser: ParserBackend = "rule") -> None:
         self.model = model.eval()
         self.vocab = vocab
         self.config = config or {}

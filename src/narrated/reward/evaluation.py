@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from narrated.config.choices import Split
 from narrated.goals import RELATIONS
 from narrated.reward.scenes import BoxExamples, PairRenderer, negative_placements, references_for, subjects_for
 from narrated.seeds import BENCHMARK_SEED_BASE
@@ -86,7 +87,7 @@ def _valid_placements(relation: str, reference) -> list[str]:
 def build_benchmark(
     per_relation: int = 100,
     seed: int = 0,
-    split: str = "seen",
+    split: Split = "seen",
     relations: tuple[str, ...] = RELATIONS,
     image_size: tuple[int, int] = (128, 128),
     progress: bool = False,

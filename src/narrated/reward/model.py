@@ -15,6 +15,7 @@ from dataclasses import asdict, dataclass
 import torch
 from torch import nn
 
+from narrated.config.choices import Scorer
 from narrated.reward.features import feature_size
 
 
@@ -46,7 +47,7 @@ class ModelConfig:
     scorer_hidden: int = 64
     threshold_hidden: int = 32
     with_size: bool = True
-    scorer: str = "bilinear"
+    scorer: Scorer = "bilinear"
     word_dropout: float = 0.3
     relative: bool = False
     containment: bool = False

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from narrated.config.choices import Split
 from narrated.reward.scenes import PLACEMENT_AREA, BoxExamples, PairRenderer, subjects_for
 from narrated.seeds import LARGE_IN_SMALL_OFFSET, PROBE_SEED_BASE
 from narrated.sim.assets import COLORS, AssetSpec, catalogue
@@ -58,7 +59,7 @@ def _place_at_offset(renderer: PairRenderer, subject: AssetSpec, reference: Asse
     return None
 
 
-def far_probe(per_pair: int = 6, seed: int = 0, split: str = "seen", distance: tuple[float, float] = (0.08, 0.20),
+def far_probe(per_pair: int = 6, seed: int = 0, split: Split = "seen", distance: tuple[float, float] = (0.08, 0.20),
               angles: tuple[float, float] = (-np.pi, np.pi), image_size: tuple[int, int] = (128, 128)):
     """"in" sentences of subjects 8-20 cm from a container: (BoxExamples, angles (N,), radii (N,)).
 
@@ -101,7 +102,7 @@ def subject_extent(spec: AssetSpec) -> float:
     return float(max(size[0], size[1]))
 
 
-def large_in_small_probe(per_pair: int = 8, seed: int = 0, split: str = "seen",
+def large_in_small_probe(per_pair: int = 8, seed: int = 0, split: Split = "seen",
                          image_size: tuple[int, int] = (128, 128)) -> BoxExamples:
     """"in" positives of the split's large subjects (`LARGE_SUBJECT`) in its small containers
     (`SMALL_CONTAINER`; the split's smallest when none is), checked by the rule."""

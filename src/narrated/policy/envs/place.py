@@ -24,11 +24,13 @@ choice.
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Literal
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from narrated.config.choices import GoalEncoding, ObsMode, Split
 from narrated.goals import RELATIONS
 from narrated.policy.envs.tasks import (  # noqa: F401  (re-exported: the env's public vocabulary)
     ACTIONS,
@@ -110,19 +112,19 @@ class PlaceObjectEnv(gym.Env):
 
     def __init__(
         self,
-        obs_mode: str = "object",
-        split: str = "seen",
+        obs_mode: ObsMode = "object",
+        split: Split = "seen",
         reward="oracle",
         shaped: bool = True,
         task: Task | None = None,
         scorer=None,
         synthesis_samples: int = 32,
         render_mode: str | None = None,
-        box_source: str = "projected",
+        box_source: Literal["projected", "render"] = "projected",
         shaping_scale: float | None = None,
         relations: tuple[str, ...] | None = None,
         relation_weights: tuple[float, ...] | None = None,
-        goal_encoding: str = "onehot",
+        goal_encoding: GoalEncoding = "onehot",
         embedder=None,
         instruction: str | None = None,
     ) -> None:
