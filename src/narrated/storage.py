@@ -214,25 +214,33 @@ def _alive(pid: int) -> bool:
     return True
 
 
+def _host() -> str:
+    import socket
+
+    return socket.gethostname()
+
+
 def _remove_stale_partials(parent: Path) -> None:
-    """Delete the ``.partial-<pid>-*`` download folders under `parent` whose process is gone (killed)."""
+    """Delete the ``.partial-<pid>-<random>-<host>`` download folders under `parent` whose process, on this
+    host, is gone (killed); those of other hosts (a cache on a shared disk) are left to them."""
     import shutil
 
     for partial in parent.glob(".partial-*"):
-        pid = partial.name.split("-")[1]
-        if not pid.isdigit() or not _alive(int(pid)):
+        parts = partial.name.split("-", 3)
+        if len(parts) == 4 and parts[3] != _host():
+            continue
+        if len(parts) < 3 or not parts[1].isdigit() or not _alive(int(parts[1])):
             shutil.rmtree(partial, ignore_errors=True)
 
 
 def _download(store: Store, listing: dict[str, dict[str, Any]], parent: Path) -> Path:
-    """Download the files of `listing` into a new ``parent/.partial-<pid>-<random>`` folder, each checked
+    """Download the files of `listing` into a new ``parent/.partial-<pid>-<random>-<host>`` folder, each checked
     against its listing (size; MD5 where the store gives one); returns that folder."""
     import hashlib
-
-    parent.mkdir(parents=True, exist_ok=True)
     import shutil
 
-    partial = parent / f".partial-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+    parent.mkdir(parents=True, exist_ok=True)
+    partial = parent / f".partial-{os.getpid()}-{uuid.uuid4().hex[:8]}-{_host()}"
     partial.mkdir()
     try:
         for rel, info in sorted(listing.items()):

@@ -8,6 +8,7 @@ locally and upload it. The commands read and write through them: the same bytes 
 from __future__ import annotations
 
 import json
+import socket
 from pathlib import Path
 
 import pytest
@@ -70,12 +71,15 @@ def test_a_failed_or_killed_download_leaves_no_folder_that_looks_complete(s3_ser
             fetch(url)
     parents = list((store_env / "stores").iterdir())
     assert len(parents) == 1 and list(parents[0].iterdir()) == []  # nothing left, nothing complete
-    killed = parents[0] / ".partial-999999999-dead"  # what a SIGKILLed process leaves: its pid is gone
+    # What a SIGKILLed download leaves: a partial folder whose process (on this host) is gone.
+    killed = parents[0] / f".partial-999999999-dead-{socket.gethostname()}"
     (killed / "videos").mkdir(parents=True)
     (killed / "videos" / "half.mp4").write_bytes(b"half")
+    elsewhere = parents[0] / ".partial-999999999-busy-another-host"  # a cache on a shared disk: not ours to judge
+    elsewhere.mkdir()
     copy = fetch(url)
     assert _bytes(copy) == _bytes(local_reference)
-    assert sorted(p.name for p in parents[0].iterdir()) == [copy.name]  # the killed download's folder removed
+    assert sorted(p.name for p in parents[0].iterdir()) == sorted([copy.name, elsewhere.name])  # killed one gone
 
 
 def test_finetune_reads_the_dataset_from_s3_and_writes_its_checkpoint_there(s3_server, store_env, local_reference,
