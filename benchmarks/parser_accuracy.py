@@ -10,6 +10,10 @@ datasets): an instruction counts as correct when the subject's head noun, the re
 head noun are right (or the expected error is raised); whole-phrase matches are reported beside it. The
 held-out and fresh sets are scored only when named.
 
+Targets (`FIXTURE_TARGETS`, checked here rather than in the unit tests): exact-match accuracy on the
+fixture's goal utterances of at least 0.97 for the rule backend and 0.85 for spaCy; the command exits 1
+when a scored backend misses its target.
+
 Usage::
 
     python benchmarks/parser_accuracy.py [--backends rule spacy auto] [--sets fixture tuning held_out fresh]
@@ -30,6 +34,8 @@ from narrated.language import ParseError, UnsupportedRelationError, parse
 DATA = Path(__file__).resolve().parents[1] / "tests" / "language" / "data"
 FIXTURE = DATA / "parser_fixture.jsonl"
 REAL_STYLE = {name: DATA / "real_style" / f"{name}.txt" for name in ("tuning", "held_out", "fresh")}
+#: Least exact-match accuracy on the fixture's goal utterances (not its error cases), per backend.
+FIXTURE_TARGETS = {"rule": 0.97, "spacy": 0.85}
 
 
 def load_fixture(path: Path = FIXTURE) -> list[dict]:
@@ -152,18 +158,33 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--show-failures", action="store_true")
     args = parser.parse_args(argv)
     print(f"command: python benchmarks/parser_accuracy.py {' '.join(sys.argv[1:])}".rstrip())
-    if "fixture" in args.sets:
-        report_fixture(args.backends, args.show_failures)
+    missed = report_fixture(args.backends, args.show_failures) if "fixture" in args.sets else []
     for name in REAL_STYLE:
         if name in args.sets:
             report_real_style(name, args.backends, args.show_failures)
-    return 0
+    for backend, accuracy in missed:
+        print(f"below target: {backend} {accuracy:.1%} < {FIXTURE_TARGETS[backend]:.0%} exact on the fixture's goals")
+    return 1 if missed else 0
 
 
-def report_fixture(backends: list[str], show_failures: bool) -> None:
+def report_fixture(backends: list[str], show_failures: bool) -> list[tuple[str, float]]:
+    """Print the fixture scores; return the (backend, goal accuracy) of those below `FIXTURE_TARGETS`."""
     entries = load_fixture()
     print(f"fixture: {FIXTURE.relative_to(FIXTURE.parents[3])} ({len(entries)} utterances)")
-    _print_reports(backends, lambda backend: evaluate(backend, entries), "exact match ", show_failures)
+    reports = {}
+
+    def evaluate_backend(backend: str) -> dict:
+        reports[backend] = evaluate(backend, entries)
+        return reports[backend]
+
+    _print_reports(backends, evaluate_backend, "exact match ", show_failures)
+    missed = []
+    for backend, report in reports.items():
+        goals = [report["scores"][f"goals, {style}"] for style in ("template", "free-form", "held-out")]
+        accuracy = sum(hit for hit, _ in goals) / max(1, sum(n for _, n in goals))
+        if backend in FIXTURE_TARGETS and accuracy < FIXTURE_TARGETS[backend]:
+            missed.append((backend, accuracy))
+    return missed
 
 
 if __name__ == "__main__":

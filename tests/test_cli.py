@@ -1,3 +1,5 @@
+import re
+
 import pytest
 
 from narrated.cli import COMMANDS, _normalise_argv, main
@@ -12,12 +14,38 @@ def test_generate_smoke(tmp_path, capsys):
     assert "end in the narrated relation" in capsys.readouterr().out
 
 
-def test_every_command_has_help(capsys):
-    for name in COMMANDS:
+def _fields(config, prefix: str = ""):
+    """(dotted name, flag name, positional) of every leaf field of a config dataclass, nested ones included."""
+    import dataclasses
+    import typing
+
+    hints = typing.get_type_hints(config, include_extras=True)
+    for field in dataclasses.fields(config):
+        kind, marks = hints[field.name], ()
+        if typing.get_origin(kind) is typing.Annotated:
+            kind, marks = kind.__origin__, kind.__metadata__
+        name = field.name.replace("_", "-")
+        if dataclasses.is_dataclass(kind):
+            yield from _fields(kind, f"{prefix}{name}.")
+        else:
+            yield f"{prefix}{name}", name, any("Positional" in repr(mark) for mark in marks)
+
+
+def test_every_command_help_lists_its_own_options(capsys):
+    import importlib
+
+    for name, command in COMMANDS.items():
         with pytest.raises(SystemExit) as exit_info:
             main([name, "--help"])
         assert exit_info.value.code == 0
-        assert "--" in capsys.readouterr().out
+        text = capsys.readouterr().out
+        assert text.startswith(f"usage: narrated {name} "), text[:80]
+        fields = list(_fields(importlib.import_module(command.config).Config))
+        assert fields, name
+        for dotted, flag, positional in fields:  # nested configs may drop their prefix (--epochs for train.epochs)
+            shown = "positional arguments" in text if positional else any(
+                re.search(rf"--{re.escape(option)}(?![\w.-])", text) for option in (dotted, flag))
+            assert shown, f"narrated {name} --help does not list {dotted}"
 
 
 def test_two_word_commands():

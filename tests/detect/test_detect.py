@@ -74,10 +74,35 @@ def test_faster_rcnn_loads_a_local_checkpoint(tmp_path):
 
     from narrated.detect.frcnn import FasterRCNNDetector
 
-    torch.save(fasterrcnn_resnet50_fpn(weights=None, weights_backbone=None, num_classes=91).state_dict(),
-               tmp_path / "frcnn.pth")
+    torch.manual_seed(0)
+    saved = fasterrcnn_resnet50_fpn(weights=None, weights_backbone=None, num_classes=91).state_dict()
+    torch.save(saved, tmp_path / "frcnn.pth")
     detector = FasterRCNNDetector(tmp_path / "frcnn.pth", min_score=0.0)
-    assert isinstance(detector(np.zeros((64, 64, 3), dtype=np.uint8)), list)
+    loaded = detector.model.state_dict()
+    assert loaded.keys() == saved.keys() and all(torch.equal(loaded[k], saved[k]) for k in saved)
+    found = detector(np.zeros((64, 64, 3), dtype=np.uint8))
+    assert all(isinstance(d, Detection) and d.label in detector.categories and 0 <= d.box[0] <= d.box[2] <= 64
+               for d in found)
+
+
+def test_faster_rcnn_outputs_become_named_detections_above_min_score():
+    import numpy as np
+    import torch
+
+    from narrated.detect.frcnn import COCO_CATEGORIES, FasterRCNNDetector
+
+    images = []
+
+    def model(batch):  # what torchvision's model returns for one image
+        images.append(batch[0])
+        return [{"boxes": torch.tensor([[1.0, 2.0, 30.0, 40.0], [5.0, 5.0, 9.0, 9.0]]),
+                 "labels": torch.tensor([COCO_CATEGORIES.index("bowl"), COCO_CATEGORIES.index("person")]),
+                 "scores": torch.tensor([0.75, 0.25])}]
+
+    detector = object.__new__(FasterRCNNDetector)  # no torchvision needed for the conversion
+    detector.model, detector.categories, detector.min_score, detector.device = model, COCO_CATEGORIES, 0.5, "cpu"
+    assert detector(np.full((64, 48, 3), 255, dtype=np.uint8)) == [Detection("bowl", (1.0, 2.0, 30.0, 40.0), 0.75)]
+    assert tuple(images[0].shape) == (3, 64, 48) and float(images[0].max()) == 1.0  # CHW in [0, 1]
 
 
 def test_faster_rcnn_without_torchvision_says_so(tmp_path):

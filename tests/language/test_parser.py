@@ -1,4 +1,7 @@
-"""The utterance parser: goals, spans, errors, backends, and accuracy on the fixture."""
+"""The utterance parser: goals, spans, errors, backends, and one fixture utterance per style and relation.
+
+Accuracy over the whole fixture (and its targets) is `benchmarks/parser_accuracy.py`'s, not a unit test's.
+"""
 
 from __future__ import annotations
 
@@ -20,16 +23,13 @@ def fixture_entries() -> list[dict]:
     return [json.loads(line) for line in FIXTURE.read_text(encoding="utf-8").splitlines() if line.strip()]
 
 
-def exact_accuracy(backend: str) -> float:
-    entries = [e for e in fixture_entries() if "error" not in e]
-    hits = 0
-    for entry in entries:
-        try:
-            got = parse_goal(entry["sentence"], backend)
-        except ParseError:
-            continue
-        hits += got == Goal(entry["subject"], entry["relation"], entry["object"])
-    return hits / len(entries)
+def one_per_style_and_relation() -> list[dict]:
+    """The first goal utterance of the fixture for each (style, relation): 18 sentences."""
+    chosen: dict[tuple, dict] = {}
+    for entry in fixture_entries():
+        if "error" not in entry:
+            chosen.setdefault((entry["style"], entry["relation"]), entry)
+    return list(chosen.values())
 
 
 def test_issue_example_with_spans():
@@ -112,8 +112,9 @@ def test_unknown_backend():
         parse("the cube is in the box", backend="stanford")
 
 
-def test_default_backend_meets_accuracy_target():
-    assert exact_accuracy("rule") >= 0.97
+@pytest.mark.parametrize("entry", one_per_style_and_relation(), ids=lambda e: f"{e['style']}-{e['relation']}")
+def test_rule_backend_on_each_style_and_relation_of_the_fixture(entry):
+    assert parse_goal(entry["sentence"]) == Goal(entry["subject"], entry["relation"], entry["object"])
 
 
 def test_fixture_shape():
@@ -150,12 +151,6 @@ def test_spacy_backend_containment_and_unsupported():
     assert parse_goal("the blue bowl holds the little ball", backend="spacy") == Goal("little ball", "in", "blue bowl")
     with pytest.raises(UnsupportedRelationError):
         parse("the duck is next to the bowl", backend="spacy")
-
-
-@needs_spacy
-def test_spacy_backend_is_mostly_right_on_fixture():
-    # A floor well below what it measures; the benchmark reports the figure.
-    assert exact_accuracy("spacy") >= 0.85
 
 
 @needs_spacy

@@ -19,11 +19,52 @@ def detector(tiny_checkpoint):
     return RewardDetector.load(tiny_checkpoint)
 
 
+#: The shipped detector measured 0.986 (seen) and 0.972 (unseen) on these 72 + 72 renders (seed 7, never
+#: trained or tuned on); random weights score 0.44-0.54. The bars sit between, far from both.
+HELD_OUT_SEED, PER_RELATION, SPLIT_BAR, RELATION_BAR = 7, 12, 0.9, 0.75
+
+
+@pytest.fixture(scope="module")
+def held_out():
+    from narrated.reward.evaluation import build_benchmark
+
+    return {split: build_benchmark(PER_RELATION, HELD_OUT_SEED, split) for split in ("seen", "unseen")}
+
+
+def _accuracy(det, examples) -> dict[str, float]:
+    from narrated.reward.evaluation import accuracy_by_relation
+
+    scores, thresholds = det.score_examples(examples)
+    return accuracy_by_relation(scores > thresholds, examples, average_over=tuple(dict.fromkeys(examples.relations)))
+
+
 def test_default_checkpoint_loads_and_scores():
     assert (DEFAULT_CHECKPOINT / "config.json").is_file()
     det = RewardDetector.load()
-    assert isinstance(det.score_boxes(SENTENCE, subject_box=SUBJECT, object_box=OBJECT, image_size=(128, 128)), float)
-    assert isinstance(det.reward_boxes(SENTENCE, SUBJECT, OBJECT, (128, 128)), bool)
+    score = det.score_boxes(SENTENCE, subject_box=SUBJECT, object_box=OBJECT, image_size=(128, 128))
+    assert score > det.threshold(SENTENCE)  # the duck's box lies inside the box's
+    assert det.reward_boxes(SENTENCE, SUBJECT, OBJECT, (128, 128)) is True
+    assert det.reward_boxes(SENTENCE, (90, 60, 100, 70), OBJECT, (128, 128)) is False  # right of it
+
+
+@pytest.mark.parametrize("split", ["seen", "unseen"])
+def test_default_checkpoint_is_accurate_on_held_out_renders(held_out, split):
+    table = _accuracy(RewardDetector.load(), held_out[split])
+    assert len(held_out[split]) == 6 * PER_RELATION
+    assert table["avg"] >= SPLIT_BAR, table
+    assert min(v for k, v in table.items() if k != "avg") >= RELATION_BAR, table
+
+
+@pytest.mark.parametrize("init", [0, 1, 2])
+def test_random_weights_fail_that_bar(held_out, init):
+    import torch
+
+    from narrated.reward.model import RelationModule
+
+    shipped = RewardDetector.load()
+    torch.manual_seed(init)
+    untrained = RewardDetector(RelationModule(shipped.model.config), shipped.vocab)
+    assert max(_accuracy(untrained, held_out[split])["avg"] for split in held_out) < SPLIT_BAR - 0.2
 
 
 def test_batch_matches_single_scores(detector):

@@ -37,7 +37,7 @@ def _render(scene, subject: str, container: str, forward: float, right: float, i
     reference = scene.add_object(container, (0.03, 0.0), yaw=0.3)
     centre = scene.centre(reference)
     if inside:
-        top = scene._p.getAABB(reference, physicsClientId=scene.client)[1][2]
+        top = scene.aabb(reference)[1][2]
         position = (centre[0], centre[1], top + 0.04)
     else:
         offset = forward * scene.camera.forward + right * scene.camera.right

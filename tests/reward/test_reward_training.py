@@ -111,14 +111,18 @@ def test_random_negatives_need_a_static_set(tmp_path, nvd_dataset):
                         progress=False))
 
 
-def test_benchmark_images_are_balanced_and_the_rule_is_good():
+def test_benchmark_images_are_balanced_and_the_rule_is_the_ceiling():
     from narrated.reward.evaluation import accuracy_by_relation, build_benchmark
     from narrated.reward.rule import rule_predictions
 
-    bench = build_benchmark(per_relation=6, seed=0, relations=("in", "left of"))
-    assert len(bench) == 12 and bench.labels.sum() == 6
-    table = accuracy_by_relation(rule_predictions(bench), bench)
-    assert set(table) == {"in", "left of", "avg"} and table["avg"] > 0.5
+    small = build_benchmark(per_relation=6, seed=0, relations=("in", "left of"))
+    assert len(small) == 12 and small.labels.sum() == 6
+    assert set(accuracy_by_relation(rule_predictions(small), small)) == {"in", "left of", "avg"}
+    bench = build_benchmark(per_relation=10, seed=0)  # every relation, half of each positive
+    assert len(bench) == 60 and bench.labels.sum() == 30
+    table = accuracy_by_relation(rule_predictions(bench), bench, average_over=tuple(dict.fromkeys(bench.relations)))
+    # the ceiling row of Table 1 (0.98-1.00 there; 0.983 here, one "on" image of 10 missed)
+    assert table["avg"] >= 0.95 and min(table.values()) >= 0.85, table
 
 
 def test_visual_genome_loader(tmp_path):
