@@ -164,9 +164,13 @@ def cache_root() -> Path:
 
 
 def _options(options: dict[str, Any] | str | None) -> dict[str, Any]:
-    if options is None:
-        options = os.environ.get(OPTIONS_ENV)
-    return parse_options(options) if isinstance(options, str) or options is None else options
+    """The filesystem options given (a dict or JSON), or else those of ``$NARRATED_STORAGE_OPTIONS``."""
+    if options is not None:
+        return parse_options(options) if isinstance(options, str) else options
+    try:
+        return parse_options(os.environ.get(OPTIONS_ENV))
+    except ConfigError as error:  # name the variable the user set, not a flag they did not give
+        raise ConfigError(str(error).replace("--storage-options", f"${OPTIONS_ENV}", 1)) from None
 
 
 def _key(url: str) -> str:

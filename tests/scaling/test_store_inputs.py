@@ -189,3 +189,13 @@ def test_an_unreachable_store_is_one_line(s3_server, store_env, monkeypatch, cap
     assert "cannot list the store" in err and "endpoint_url" in err
     with pytest.raises(PathError, match="cannot list the store"):
         fetch(_url(s3_server, "nvd"))
+
+
+def test_bad_options_in_the_environment_are_one_line_naming_the_variable(monkeypatch, capsys, tmp_path):
+    monkeypatch.setenv("NARRATED_STORAGE_OPTIONS", "{endpoint")
+    monkeypatch.setenv("NARRATED_CACHE", str(tmp_path / "cache"))
+    with pytest.raises(SystemExit) as exit_:
+        main(["finetune", "--init", "None", "--data", "s3://bucket/nvd"])
+    err = capsys.readouterr().err.strip()
+    assert exit_.value.code == 2 and err.startswith("narrated finetune: error: $NARRATED_STORAGE_OPTIONS is not JSON")
+    assert not (tmp_path / "cache").exists()  # nothing written
