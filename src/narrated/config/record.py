@@ -17,8 +17,8 @@ class Config:
     """The Minari datasets folder to write (MINARI_DATASETS_PATH for loading); must not exist or be empty."""
     episodes: int = 10
     """How many rollouts to record."""
-    policy: Path | None = None
-    """A policy checkpoint folder (`narrated train-policy`); give this or --random."""
+    policy: str | Path | None = None
+    """A policy checkpoint folder (`narrated train-policy`) or its store URL; give this or --random."""
     random: bool = False
     """Take seeded uniformly random actions instead of a policy's."""
     env_id: str | None = None
