@@ -30,5 +30,24 @@ def test_ray_policy_benchmark_matches_local(local_ray, tmp_path):
 def test_policy_benchmark_executor_is_checked(tmp_path):
     from narrated.policy.benchmark import Config, run
 
-    with pytest.raises(ConfigError, match="--executor 'k8s' is not one of local, ray"):
+    with pytest.raises(ConfigError, match="--executor must be one of local, ray; got 'k8s'"):
         run(Config(output=tmp_path, executor="k8s"))
+
+
+def test_gpus_per_run_is_ray_only_and_a_gpu_run_trains_on_cuda():
+    from narrated.config.benchmark_policies import Config
+    from narrated.config.train_policy import Config as TrainConfig
+    from narrated.policy.table2b import device
+
+    with pytest.raises(ConfigError, match="--gpus-per-run 1 asks Ray to give each run a GPU, but --executor is local"):
+        Config(gpus_per_run=1)
+    with pytest.raises(ConfigError, match="--gpus-per-run must be a number >= 0"):
+        Config(executor="ray", gpus_per_run=-1)
+    assert Config(executor="ray", gpus_per_run=0.5).gpus_per_run == 0.5
+    assert (device(0.0), device(0.5), device(1)) == ("cpu", "cuda", "cuda")
+    import torch
+
+    if not torch.cuda.is_available():  # this machine: asking for CUDA is one clear line, not a crash in SB3
+        with pytest.raises(ConfigError, match="--device cuda: torch sees no CUDA GPU"):
+            TrainConfig(device="cuda")
+    assert TrainConfig(device="auto").device == "auto"

@@ -26,8 +26,8 @@ class Config:
     relation_weights: tuple[float, ...] | None = RELATION_WEIGHTS
     """--task relations: sampling weights of in, on, behind, in front of, left of, right of (Table 2b's: in and on
     twice as often; pass 1 1 1 1 1 1 for uniform)."""
-    detector: Path | None = None
-    """The reward detector folder of R_d (None: the one shipped in the package)."""
+    detector: str | Path | None = None
+    """The reward detector folder of R_d, or its store URL (s3://...) (None: the one shipped in the package)."""
     obs: tuple[ObsMode, ...] = ("object", "rgb")
     """Networks to train: object (ObjectPolicyNet) and/or rgb (RGBPolicyNet)."""
     rewards: tuple[RewardKind, ...] = ("oracle", "learned")
@@ -65,5 +65,21 @@ class Config:
     multi-node cluster --output must be on a file system every node sees)."""
     ray_address: str | None = None
     """With --executor ray: "auto", "ray://host:10001", or None for a local Ray."""
+    gpus_per_run: float = 0.0
+    """With --executor ray: GPUs Ray gives each run (1: one each; 0.5: two runs share one; 0: CPU only); a run
+    given a GPU trains its DQN on CUDA."""
     shaping_scale: float | None = None
     """Shaping return per metre gained towards the goal; None: the reward provider's (R_gt 20, R_d 5)."""
+
+    def __post_init__(self) -> None:
+        from narrated.errors import validate_on_init
+
+        validate_on_init(self)
+
+    def validate(self) -> None:
+        """Raise `narrated.errors.ConfigError` for a setting out of range or inconsistent with another."""
+        from narrated.errors import check_fields
+        from narrated.executors import check_executor
+
+        check_fields(self)
+        check_executor(self.executor, self.ray_address, self.gpus_per_run)

@@ -26,3 +26,5 @@ NegativeScope = Literal["pair", "reference", "any"]
 Scorer = Literal["bilinear", "mlp"]
 #: The utterance parser's backend.
 ParserBackend = Literal["rule", "spacy", "auto"]
+#: The torch device a policy trains on ("auto": CUDA when torch sees a GPU, else the CPU).
+Device = Literal["cpu", "cuda", "auto"]

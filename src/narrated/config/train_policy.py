@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from narrated.config.choices import GoalEncoding, ObsMode, RewardKind, Task
+from narrated.config.choices import Device, GoalEncoding, ObsMode, RewardKind, Task
 from narrated.errors import ConfigError, at_least, between, check_fields, positive, validate_on_init
 
 
@@ -82,6 +82,9 @@ class Config:
     """Soft update coefficient of the target network (1: copy it every --target-update-interval; SB3's default)."""
     max_grad_norm: float = 10.0
     """Gradient clipping norm of the Q network's updates (SB3's default)."""
+    device: Device = "cpu"
+    """Torch device of the DQN: cpu (the default, every measured number), cuda, or auto (cuda when torch sees
+    a GPU). `narrated benchmark policies --gpus-per-run` sets cuda for its Ray tasks."""
     torch_threads: int | None = 1
     """Torch CPU threads, set for the whole process when training starts (1: the paper's small nets train
     fastest single-threaded, and parallel runs do not oversubscribe the cores); None: leave torch's setting."""
@@ -103,6 +106,8 @@ class Config:
             raise ConfigError("--augment-shift shifts images; it needs --obs rgb (obs='rgb')")
         between("tau", self.tau, 0, 1, integer=False, low_open=True)
         positive("max_grad_norm", self.max_grad_norm)
+        if self.device == "cuda":
+            _check_cuda()
         if self.torch_threads is not None:
             at_least("torch_threads", self.torch_threads, 1)
         if self.buffer_size is not None and self.buffer_size < self.batch_size:
@@ -120,3 +125,12 @@ class Config:
         from narrated.goals import RELATIONS
 
         return {"relations": RELATIONS, "relation_weights": self.relation_weights, "goal_encoding": self.goal_encoding}
+
+
+def _check_cuda() -> None:
+    """Raise `ConfigError` when --device cuda is asked for and torch sees no GPU."""
+    import torch
+
+    if not torch.cuda.is_available():
+        raise ConfigError("--device cuda: torch sees no CUDA GPU here (torch " + torch.__version__ + "); use "
+                          "--device cpu or auto, or run on a machine with a GPU and a CUDA build of torch")

@@ -22,7 +22,7 @@ from pathlib import Path
 from narrated.config.benchmark_policies import Config
 from narrated.errors import BenchmarkError, ConfigError
 from narrated.policy import table2b
-from narrated.policy.table2b import cell, evaluate_in, load_scorer
+from narrated.policy.table2b import cell, device, evaluate_in, load_scorer
 
 __all__ = ["BenchmarkError", "Config", "PolicyRun", "Table2", "measure", "plot_curves", "run", "table_rows"]
 
@@ -122,7 +122,7 @@ def measure(config: Config, on_run: Callable[[float], None] | None = None) -> Ta
     """
     from narrated.executors import check_executor
 
-    check_executor(config.executor, config.ray_address)
+    check_executor(config.executor, config.ray_address, config.gpus_per_run)
     if config.executor == "ray":  # the tasks may run in another folder: give them absolute paths
         config = replace(config, output=Path(config.output).resolve())
     Path(config.output).mkdir(parents=True, exist_ok=True)
@@ -145,7 +145,8 @@ def _measure_relations(config: Config, on_run) -> list:
                            specialist=config.specialist, obs=config.obs[0], shaping_scale=config.shaping_scale,
                            relation_weights=config.relation_weights, on_run=on_run,
                            detector=None if config.detector is None else str(config.detector),
-                           executor=config.executor, ray_address=config.ray_address)
+                           executor=config.executor, ray_address=config.ray_address,
+                           gpus_per_run=config.gpus_per_run)
 
 
 def _jobs(config: Config) -> list[tuple[str, str, bool, int]]:
@@ -170,7 +171,8 @@ def _measure_in(config: Config, on_run) -> list[PolicyRun]:
         writer.writerow(CSV_HEADER)
         # A fresh process per local run (its own peak RSS); one Ray task per run with --executor ray.
         with make_executor(config.executor, config.workers, config.ray_address, maxtasksperchild=1) as executor:
-            for _, outcome in executor.map(_run_job, [(config, job) for job in jobs], Resources(cpus=1)):
+            resources = Resources(cpus=1, gpus=config.gpus_per_run)
+            for _, outcome in executor.map(_run_job, [(config, job) for job in jobs], resources):
                 if isinstance(outcome, str):  # the run failed: its traceback
                     print(f"run failed:\n{outcome}", flush=True)
                     failures.append(outcome.strip().splitlines()[-1])
@@ -221,7 +223,7 @@ def train_and_evaluate(config: Config, job: tuple[str, str, bool, int]) -> Polic
         runs_dir=Path(config.output) / "runs", progress=False, checkpoint_every=0,
         gradient_steps=config.rgb_gradient_steps if rgb else config.gradient_steps,
         batch_size=config.rgb_batch_size if rgb else TrainConfig.batch_size, shaping_scale=config.shaping_scale,
-        augment_shift=config.rgb_augment_shift if rgb else 0,
+        augment_shift=config.rgb_augment_shift if rgb else 0, device=device(config.gpus_per_run),
     )
     result = train(train_config, scorer=load_scorer(reward, config.detector))
     success = evaluate_in(load_policy(result.policy_dir).act, obs, config.test_episodes)

@@ -79,6 +79,11 @@ def evaluate_in(act, obs_mode: str, episodes: int) -> dict[str, float]:
     return success
 
 
+def device(gpus_per_run: float) -> str:
+    """The torch device of a run that Ray gave `gpus_per_run` GPUs: "cuda" with a GPU (or a share), else "cpu"."""
+    return "cuda" if gpus_per_run > 0 else "cpu"
+
+
 def load_scorer(reward: str, detector: str | Path | None):
     """The `RewardDetector` at `detector` for R_d (None for R_gt, or to let training load the shipped one)."""
     if reward != "learned" or detector is None:
@@ -157,7 +162,7 @@ def _run_job(args) -> RelationRun | str:
 
 def run_table(rewards, seeds, timesteps: int, specialist_timesteps: int, output: Path, test_episodes: int,
               curve_every: int, curve_episodes: int, workers: int, specialist: bool = True, obs: str = "object",
-              on_run=None, executor: str = "local", ray_address: str | None = None,
+              on_run=None, executor: str = "local", ray_address: str | None = None, gpus_per_run: float = 0.0,
               **train_overrides) -> list[RelationRun]:
     """All of Table 2b's runs (in `workers` processes, or Ray tasks with ``executor="ray"``); prints and writes
     the table. Failed runs raise at the end."""
@@ -165,6 +170,8 @@ def run_table(rewards, seeds, timesteps: int, specialist_timesteps: int, output:
 
     output = Path(output).resolve() if executor == "ray" else Path(output)  # Ray tasks may run elsewhere
     output.mkdir(parents=True, exist_ok=True)
+    if gpus_per_run:  # a run given a GPU trains on it
+        train_overrides = {**train_overrides, "device": device(gpus_per_run)}
     jobs = [dict(reward=reward, seed=seed, timesteps=timesteps, output=output, test_episodes=test_episodes, obs=obs,
                  curve_every=curve_every, curve_episodes=curve_episodes, **train_overrides)
             for reward in rewards for seed in seeds]
@@ -175,7 +182,7 @@ def run_table(rewards, seeds, timesteps: int, specialist_timesteps: int, output:
                  for reward in rewards for seed in seeds]
     started, runs, failures = time.time(), [], []
     with make_executor(executor, workers, ray_address, maxtasksperchild=1) as pool:
-        for _, outcome in pool.map(_run_job, jobs, Resources(cpus=1)):
+        for _, outcome in pool.map(_run_job, jobs, Resources(cpus=1, gpus=gpus_per_run)):
             if isinstance(outcome, str):
                 failures.append(outcome)
                 print(f"run failed:\n{outcome}", flush=True)

@@ -99,7 +99,7 @@ def train(config: Config, scorer=None, callbacks: list | None = None) -> TrainRe
             exploration_initial=config.exploration_initial, exploration_decay=config.exploration_decay,
             exploration_every=config.exploration_every, exploration_final=config.exploration_final,
             policy_kwargs=policy_kwargs(config.obs), tensorboard_log=str(log_dir), seed=config.seed,
-            tau=config.tau, max_grad_norm=config.max_grad_norm, device="cpu",
+            tau=config.tau, max_grad_norm=config.max_grad_norm, device=config.device,
         )
     callback_list, curve = _callbacks(config, out, scorer)
     for extra in callbacks or []:
