@@ -26,10 +26,25 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import imageio_ffmpeg
+import pyarrow as pa
+
+from narrated import __version__
 from narrated.config.ingest import Config
-from narrated.demos.format import Cue, DatasetError
+from narrated.demos.asr import ASRError, transcribe_scored
+from narrated.demos.asr_goals import judge, object_names
+from narrated.demos.dataset import NVDDataset
+from narrated.demos.format import Cue, DatasetError, box_struct_type, write_info, write_json, write_table, write_vtt
+from narrated.demos.lerobot_ingest import ingest_lerobot
+from narrated.demos.segment import segment
+from narrated.demos.transcripts import extend_cues, read_transcript, validate_cues
+from narrated.demos.video_io import read_video_frames, write_video
+from narrated.detect.command import summary_line
+from narrated.detect.owl import build_detector
+from narrated.detect.video import detect_dataset
 from narrated.errors import plain_name
 from narrated.folders import check_out, staged_folder
+from narrated.language import ParseError, parse
 
 
 class IngestError(DatasetError):
@@ -64,8 +79,6 @@ def run(config: Config) -> None:
         + (f", {len(summary['dropped'])} recognised utterances dropped as uncertain" if config.asr else "")
     )
     if summary.get("detection"):
-        from narrated.detect.command import summary_line
-
         print(summary_line(summary["detection"]))
 
 
@@ -84,7 +97,6 @@ def ingest(config: Config) -> dict[str, Any]:
         narrated.demos.asr.ASRError: speech recognition cannot run (no audio, no model, ...).
     """
     if Path(config.video).is_dir():  # a LeRobot v3.0 dataset folder: the tasks of its episodes are the narration
-        from narrated.demos.lerobot_ingest import ingest_lerobot
 
         return ingest_lerobot(config)
     if config.asr == (config.transcript is not None):
@@ -100,10 +112,7 @@ def ingest(config: Config) -> dict[str, Any]:
         record = _write_dataset(staging, config, video, vid, info, cues)
         detection = None
         if detector is not None:
-            from narrated.detect.video import detect_dataset
-
             detection = detect_dataset(staging, detector, k=config.k, stride=config.detect_stride)
-        from narrated.demos.dataset import NVDDataset
 
         NVDDataset(staging)  # the folder must open before it takes the real name
     demos = record["narration_segments"]
@@ -125,7 +134,6 @@ def ingest(config: Config) -> dict[str, Any]:
 def _build_detector(config: Config):
     if config.detector is None:
         return None
-    from narrated.detect.owl import build_detector
 
     return build_detector(config.detector, config.detector_threshold)
 
@@ -136,8 +144,6 @@ def probe_video(path: Path) -> VideoInfo:
     Raises:
         IngestError: the file is missing, cannot be decoded, or has no video frames.
     """
-    import imageio_ffmpeg
-
     if not path.is_file():
         raise IngestError(f"{path}: no such video file")
     try:
@@ -165,18 +171,13 @@ def narration_cues(config: Config, video: Path, info: VideoInfo, dropped: list |
     whose goal is uncertain are removed after stretching (their frames then belong to no demonstration);
     each is appended to `dropped` as {start, heard, reason}.
     """
-    from narrated.demos.transcripts import extend_cues, read_transcript, validate_cues
-
     if config.transcript is not None:
         cues = read_transcript(config.transcript, duration=info.duration, pause=config.pause)
     else:
-        from narrated.demos.asr import ASRError, transcribe_scored
-
         if not info.has_audio:
             raise ASRError(f"{video}: has no audio track to recognise; pass --transcript FILE instead of --asr")
         prompt = config.asr_prompt
         if config.asr_goals and config.objects:  # a long list (the whole catalogue) derails tiny.en's timing
-            from narrated.demos.asr_goals import object_names
 
             prompt = f"{prompt} Objects: {', '.join(object_names(config.objects))}.".strip()
         scored = transcribe_scored(video, model=config.model, pause=config.pause, initial_prompt=prompt)
@@ -194,9 +195,6 @@ def narration_cues(config: Config, video: Path, info: VideoInfo, dropped: list |
 
 
 def _keep_certain_goals(config: Config, video: Path, cues: list[Cue], probabilities: list, dropped) -> list[Cue]:
-    from narrated.demos.asr import ASRError
-    from narrated.demos.asr_goals import judge
-
     kept = []
     for cue, heard in zip(cues, probabilities, strict=True):
         verdict = judge(cue.text, heard, config.objects or None, config.min_probability)
@@ -212,8 +210,6 @@ def _keep_certain_goals(config: Config, video: Path, cues: list[Cue], probabilit
 
 
 def _write_dataset(root: Path, config: Config, video: Path, vid: str, info: VideoInfo, cues: list[Cue]) -> dict:
-    from narrated.demos.format import write_info, write_json, write_table, write_vtt
-
     _write_video(video, root / "videos" / f"{vid}.mp4", info)
     write_vtt(root / "narration" / f"{vid}.vtt", cues)
     table = frame_table(vid, info)
@@ -239,9 +235,6 @@ def _write_video(source: Path, target: Path, info: VideoInfo) -> None:
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(source, target)
         return
-    import imageio_ffmpeg
-
-    from narrated.demos.video_io import read_video_frames, write_video
 
     with tempfile.TemporaryDirectory() as scratch:
         audio = None
@@ -255,10 +248,6 @@ def _write_video(source: Path, target: Path, info: VideoInfo) -> None:
 
 def frame_table(vid: str, info: VideoInfo):
     """The frame table of an ingested video: no ground truth, and no boxes until a detector fills them."""
-    import pyarrow as pa
-
-    from narrated.demos.format import box_struct_type
-
     n = info.n_frames
     return pa.table(
         {
@@ -272,9 +261,6 @@ def frame_table(vid: str, info: VideoInfo):
 
 def narration_segments(cues: list[Cue], info: VideoInfo, k: int) -> list[dict[str, Any]]:
     """The demonstrations of the narration, each with its parsed goal or the reason it has none."""
-    from narrated.demos.segment import segment
-    from narrated.language import ParseError, parse
-
     segments = []
     for demo in segment(cues, info.n_frames, info.fps, k=k):
         entry: dict[str, Any] = {
@@ -295,8 +281,6 @@ def narration_segments(cues: list[Cue], info: VideoInfo, k: int) -> list[dict[st
 
 
 def _info(config: Config, video: Path, info: VideoInfo) -> dict[str, Any]:
-    from narrated import __version__
-
     narration: dict[str, Any] = {"transcript": config.transcript.name} if config.transcript else {}
     if config.asr:
         narration = {"asr_model": config.model, "asr_prompt": config.asr_prompt, "pause": config.pause}
