@@ -45,6 +45,9 @@ def test_benchmark_command(tmp_path, monkeypatch, nvd_dataset):
     with open(tmp_path / "out" / "table.csv") as handle:
         rows = list(csv.DictReader(handle))
     assert {row["model"] for row in rows} == set(benchmark.ROWS)
+    assert all(0.0 <= float(row["mean"]) <= 1.0 for row in rows)
+    rule = {(row["split"], row["relation"]): float(row["mean"]) for row in rows if row["model"] == "Rule (2D boxes)"}
+    assert rule[("seen", "avg")] >= 0.9 and rule[("unseen", "avg")] >= 0.9  # the training-free ceiling row
     assert (tmp_path / "out" / "table1.png").is_file() and (tmp_path / "out" / "bias_sweep.csv").is_file()
 
 
