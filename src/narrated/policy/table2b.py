@@ -17,6 +17,7 @@ from pathlib import Path
 
 from narrated.errors import BenchmarkError
 from narrated.goals import RELATIONS
+from narrated.seeds import TEST_SEED_START
 
 SPLITS = ("seen", "unseen")
 
@@ -49,7 +50,7 @@ class RelationRun:
 def evaluate_relations(act, obs_mode: str, episodes: int, relations=RELATIONS, seed_start: int | None = None,
                        goal_encoding: str = "onehot", splits=SPLITS) -> dict:
     """{(relation, split): success by the rule} of a six-relation policy, `episodes` test episodes each."""
-    from narrated.policy.envs.place import TEST_SEED_START, PlaceObjectEnv
+    from narrated.policy.envs.place import PlaceObjectEnv
     from narrated.policy.evaluate import evaluate
 
     success = {}
@@ -132,7 +133,7 @@ class RelationCurve:
     def make(self):
         from stable_baselines3.common.callbacks import BaseCallback
 
-        from narrated.policy.envs.place import EPISODE_STEPS, TEST_SEED_START
+        from narrated.policy.envs.place import EPISODE_STEPS
         from narrated.policy.evaluate import sb3_actor
 
         outer = self

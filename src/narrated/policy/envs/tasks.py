@@ -65,9 +65,6 @@ RELATION_ASSETS: dict[str, dict[str, tuple[tuple[str, ...], tuple[str, ...]]]] =
     **{relation: {split: (DIRECTIONAL_REFERENCES[split], SUBJECTS[split]) for split in SPLITS}
        for relation in DIRECTIONAL},
 }
-#: Relation sampling weights of Table 2b's six-relation runs and the shipped policy (in, on, behind, in front of,
-#: left of, right of): the two precise tasks twice as often as each directional one (docs/policy.md says why).
-RELATION_WEIGHTS = (2.0, 2.0, 1.0, 1.0, 1.0, 1.0)
 
 
 def weights_problem(weights, count: int = len(RELATIONS)) -> str | None:
