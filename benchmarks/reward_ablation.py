@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from narrated.config.relation_training import RelationShape
 from narrated.reward.benchmark import demonstration_dataset, image_file
 from narrated.reward.detector import RewardDetector
 from narrated.reward.evaluation import BENCHMARK_VERSION, accuracy_by_relation
@@ -28,12 +29,13 @@ from narrated.reward.scenes import BoxExamples
 
 #: name -> (from the pretrained checkpoint?, `finetune.Config` overrides)
 VARIANTS = {
-    "scratch, CMN features, first frames (the paper's recipe)": (False, {"relative": False, "narrated_negatives": 0}),
+    "scratch, CMN features, first frames (the paper's recipe)": (False, {"model": RelationShape(relative=False),
+                                                                          "narrated_negatives": 0}),
     "scratch, + pairwise features": (False, {"narrated_negatives": 0}),
     "scratch, + pairwise features + narrated negatives (default)": (False, {}),
     "scratch, default + 3 later-frame negatives": (False, {"later_negatives": 3}),
     "pretrained, default (lr 5e-3)": (True, {}),
-    "pretrained, default at lr 2e-3": (True, {"lr": 2e-3}),
+    "pretrained, default at lr 2e-3": (True, {"train": replace(Config.train, lr=2e-3)}),
 }
 
 

@@ -23,6 +23,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from reward_probe import evaluate, probe_sets, report, validation_sets  # noqa: E402
 
+from narrated.config.relation_training import RelationShape  # noqa: E402
 from narrated.reward.benchmark import demonstration_dataset  # noqa: E402
 from narrated.reward.detector import RewardDetector  # noqa: E402
 from narrated.reward.finetune import Config, finetune  # noqa: E402
@@ -38,12 +39,12 @@ VARIANTS = {
     "ref3any3": {"reference_negatives": 3, "any_negatives": 3},
     "mined3": {"mined_negatives": 3},
     "mined6": {"mined_negatives": 6},
-    "contain": {"containment": True},
-    "contain_mined3": {"containment": True, "mined_negatives": 3},
+    "contain": {"model": RelationShape(containment=True)},
+    "contain_mined3": {"model": RelationShape(containment=True), "mined_negatives": 3},
     "shift10": {"shift": 0.1},
     "shift20": {"shift": 0.2},
     "shift10_mined3": {"shift": 0.1, "mined_negatives": 3},
-    "shift10_contain_mined3": {"shift": 0.1, "containment": True, "mined_negatives": 3},
+    "shift10_contain_mined3": {"shift": 0.1, "model": RelationShape(containment=True), "mined_negatives": 3},
     "shift20_mined3": {"shift": 0.2, "mined_negatives": 3},
     "shift20_mined6": {"shift": 0.2, "mined_negatives": 6},
     "shift20_mined3_bce": {"shift": 0.2, "mined_negatives": 3, "score_bce": 1.0},
