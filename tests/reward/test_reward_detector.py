@@ -89,12 +89,13 @@ def test_score_a_rendered_view(detector):
     from narrated.sim import TabletopScene
 
     with TabletopScene(with_robot=False) as scene:
-        scene.add_object("box", (0.0, 0.0), color="red")
-        scene.add_object("duck", (0.0, -0.1), color="yellow")
+        box = scene.add_object("box", (0.0, 0.0), color="red")
+        duck = scene.add_object("duck", (0.0, -0.1), color="yellow")
         view = scene.render()
-        score = detector.score(view, "the yellow duck is left of the red box")
-        assert isinstance(score, float)
-        assert isinstance(detector.reward(view, "the duck is left of the box"), bool)
+        sentence = "the yellow duck is left of the red box"
+        score = detector.score(view, sentence)  # the render's own boxes of the duck and the box, scored
+        assert score == pytest.approx(detector.score_boxes(sentence, view.boxes[duck], view.boxes[box], (128, 128)))
+        assert detector.reward(view, sentence) == (score > detector.threshold(sentence))
         with pytest.raises(ObjectNotFoundError, match="mug"):
             detector.score(view, "the mug is left of the red box")
         with pytest.raises(ObjectNotFoundError):
