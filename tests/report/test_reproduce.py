@@ -60,3 +60,26 @@ def test_budget_flags_and_the_built_in_budgets():
     assert quick.relations.benchmark.task == "relations" and quick.policies.benchmark.task == "in"
     with pytest.raises(ConfigError, match="--force has unknown value"):
         reproduce.Config(force=("nope",))
+
+
+def test_policy_stages_run_the_benchmark_with_the_stage_folder_detector_and_executor(tmp_path, monkeypatch):
+    from types import SimpleNamespace
+
+    from narrated.policy import benchmark
+    from narrated.report.results import RewardsResult
+
+    seen = []
+    monkeypatch.setattr(benchmark, "measure", lambda config, on_run=None: seen.append(config) or "table")
+    config = reproduce.Config(out=tmp_path, executor="ray", ray_address="auto")
+    stages = {stage.name: stage for stage in reproduce.build_stages(config)}
+    rewards = RewardsResult([], [], "", "", "", str(tmp_path / "hardneg"))
+    ctx = SimpleNamespace(folder=tmp_path / "policies", inputs={"rewards": rewards}, advance=lambda fraction: None)
+    budget, shared = stages["policies"].run.args
+    assert reproduce._measure(budget, shared, ctx) == "table"
+    (ran,) = seen
+    assert (ran.output, ran.detector) == (ctx.folder, tmp_path / "hardneg")
+    assert (ran.executor, ran.ray_address) == ("ray", "auto")
+    assert ran.task == "in" and ran.seeds == (0,)
+    # the executor is how the runs are placed, not what they make: it is not part of a stage's key
+    local = {stage.name: stage for stage in reproduce.build_stages(reproduce.Config(out=tmp_path))}
+    assert local["policies"].params == stages["policies"].params
