@@ -143,6 +143,9 @@ def test_instruct_smoke(trained, tmp_path, stand_in_scorer):
                                       video=video), scorer=stand_in_scorer)
     assert isinstance(outcome["success"], bool) and isinstance(outcome["detector"], bool)
     assert len(outcome["actions"]) == 5 and video.stat().st_size > 0
+    again = instruct(InstructConfig("put the teddy inside the green basket", policy=result.policy_dir),
+                     scorer=stand_in_scorer)
+    assert again == outcome  # the same episode and actions, recorded or not
 
 
 @pytest.mark.parametrize(
