@@ -4,7 +4,7 @@ callers (a dataclass does not check its types at runtime)."""
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Literal, get_args
 
 #: Which assets: those trained on, or those held out.
 Split = Literal["seen", "unseen"]
@@ -26,5 +26,6 @@ NegativeScope = Literal["pair", "reference", "any"]
 Scorer = Literal["bilinear", "mlp"]
 #: The utterance parser's backend.
 ParserBackend = Literal["rule", "spacy", "auto"]
+PARSER_BACKENDS: tuple[str, ...] = get_args(ParserBackend)
 #: The torch device a policy trains on ("auto": CUDA when torch sees a GPU, else the CPU).
 Device = Literal["cpu", "cuda", "auto"]

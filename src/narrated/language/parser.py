@@ -18,9 +18,8 @@ Two backends sit behind `parse`:
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import get_args
 
-from narrated.config.choices import ParserBackend
+from narrated.config.choices import PARSER_BACKENDS, ParserBackend
 from narrated.errors import NarratedError
 from narrated.goals import RELATIONS, Goal
 from narrated.language import lexicon
@@ -33,7 +32,7 @@ from narrated.language.relations import (
 )
 from narrated.language.tokenize import clause_breaks, tokenize
 
-BACKENDS: tuple[str, ...] = get_args(ParserBackend)
+BACKENDS = PARSER_BACKENDS
 
 Span = tuple[int, int]
 

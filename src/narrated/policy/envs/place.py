@@ -24,13 +24,11 @@ choice.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Literal
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from narrated.config.choices import GoalEncoding, ObsMode, Split
 from narrated.goals import RELATIONS
 from narrated.policy.envs.tasks import (  # noqa: F401  (re-exported: the env's public vocabulary)
     ACTIONS,
@@ -112,19 +110,19 @@ class PlaceObjectEnv(gym.Env):
 
     def __init__(
         self,
-        obs_mode: ObsMode = "object",
-        split: Split = "seen",
+        obs_mode: str = "object",
+        split: str = "seen",
         reward="oracle",
         shaped: bool = True,
         task: Task | None = None,
         scorer=None,
         synthesis_samples: int = 32,
         render_mode: str | None = None,
-        box_source: Literal["projected", "render"] = "projected",
+        box_source: str = "projected",
         shaping_scale: float | None = None,
         relations: tuple[str, ...] | None = None,
         relation_weights: tuple[float, ...] | None = None,
-        goal_encoding: GoalEncoding = "onehot",
+        goal_encoding: str = "onehot",
         embedder=None,
         instruction: str | None = None,
     ) -> None:
