@@ -24,7 +24,7 @@ def main() -> None:
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     from ledataset.datasets.lerobot_dataset import LeRobotDataset
 
-    from narrated.demos.format import NVDDataset
+    from narrated.demos.dataset import NVDDataset
     from narrated.demos.lerobot import VIDEO_KEY
 
     started = time.perf_counter()

@@ -184,7 +184,8 @@ def detect_dataset(root: str | Path, detector, k: int = 3, stride: int = DEFAULT
         DetectorError: a video without frames or parsed demonstrations, or no demonstration of any
             video with its subject and object detected.
     """
-    from narrated.demos.format import NVDDataset, write_info
+    from narrated.demos.dataset import NVDDataset
+    from narrated.demos.format import write_info
 
     root = Path(root)
     dataset = NVDDataset(root)

@@ -273,11 +273,11 @@ def annotate(rollout: Rollout, detector=None, fps: int = FPS) -> list[np.ndarray
 def write_video(frames: list[np.ndarray], path: str | Path, fps: int = FPS) -> Path:
     """Write uint8 RGB frames as an H.264 mp4 (yuv420p) at `path`, atomically; returns the path.
 
-    The project's video writer (`narrated.demos.format.write_video`: a temporary file beside `path`,
+    The project's video writer (`narrated.demos.video_io.write_video`: a temporary file beside `path`,
     decoded and counted before it is renamed). Frames of odd width or height are padded by one edge
     pixel (H.264 in yuv420p needs even sizes).
     """
-    from narrated.demos.format import write_video as encode
+    from narrated.demos.video_io import write_video as encode
 
     if not frames:
         raise ValueError("no frames to write")

@@ -109,7 +109,7 @@ def draw_score_over_time(detectors: dict, dataset: Path, out: Path, segments: in
     Frames without detections of the utterance's objects (for an ingested video: those the detector did
     not run on, or found nothing confident in) are left out; the line joins the frames that have them.
     """
-    from narrated.demos.format import NVDDataset
+    from narrated.demos.dataset import NVDDataset
     from narrated.demos.segment import segment
     from narrated.detect import detections_from_boxes, match_goal, matcher_for_dataset
     from narrated.language import ParseError
