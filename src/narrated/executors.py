@@ -22,12 +22,13 @@ import math
 import os
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any, Protocol, get_args
 
+from narrated.config.choices import ExecutorKind
 from narrated.errors import ConfigError
 
 #: The executors `--executor` names.
-EXECUTORS = ("local", "ray")
+EXECUTORS: tuple[str, ...] = get_args(ExecutorKind)
 
 
 @dataclass(frozen=True)
@@ -189,7 +190,7 @@ def _import_ray():
     return ray
 
 
-def make_executor(executor: str = "local", workers: int = 1, ray_address: str | None = None,
+def make_executor(executor: ExecutorKind = "local", workers: int = 1, ray_address: str | None = None,
                   maxtasksperchild: int | None = None) -> Executor:
     """The executor `--executor` names (`EXECUTORS`), sized by `--workers`, Ray's at `--ray-address`."""
     check_executor(executor, ray_address)

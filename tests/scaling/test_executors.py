@@ -84,8 +84,8 @@ def test_benchmark_rewards_runs_one_unit_per_seed_in_seed_order(monkeypatch, tmp
     monkeypatch.setattr(benchmark, "run_seed", lambda config, seed: {"seed": seed, "videos": config.videos})
     config = benchmark.Config(out=tmp_path / "r", cache=tmp_path / "c", seeds=3, videos=2)
     assert benchmark.run_seeds(config) == [{"seed": s, "videos": 2} for s in range(3)]
-    with pytest.raises(ConfigError, match="--executor 'slurm' is not one of"):
-        benchmark.Config(executor="slurm")
+    with pytest.raises(ConfigError, match="--executor must be one of local, ray; got 'slurm'"):
+        benchmark.Config(executor="slurm")  # the Literal field, checked by check_fields before check_executor
 
 
 def test_gpus_per_run_are_checked_and_the_local_pool_refuses_them():

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from narrated.config.choices import Executor, ObsMode, RewardKind, Task
+from narrated.config.choices import ExecutorKind, ObsMode, RewardKind, Task
 
 #: Relation sampling weights of Table 2b's six-relation runs and the shipped policy (in, on, behind, in front of,
 #: left of, right of): the two precise tasks twice as often as each directional one (docs/policy.md says why).
@@ -60,7 +60,7 @@ class Config:
     """Seeds of the ablation (0: all of `seeds`)."""
     workers: int = 1
     """Runs trained at once, each in its own process (one torch thread each)."""
-    executor: Executor = "local"
+    executor: ExecutorKind = "local"
     """Where the runs train: "local" (a fresh process per run) or "ray" (one Ray task per run, 1 CPU; on a
     multi-node cluster --output must be on a file system every node sees)."""
     ray_address: str | None = None

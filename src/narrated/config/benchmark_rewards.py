@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from narrated.config.choices import Executor
+from narrated.config.choices import ExecutorKind
 from narrated.errors import ConfigError, check_fields, flag, validate_on_init
 
 
@@ -41,7 +41,7 @@ class Config:
     """Show progress bars."""
     workers: int = 1
     """Seeds run at once (processes, or Ray tasks in flight); 1 runs them here, one after another."""
-    executor: Executor = "local"
+    executor: ExecutorKind = "local"
     """Where the seeds run: "local" (processes) or "ray" (one Ray task per seed; --out and --cache must then
     be on storage every node sees, e.g. a shared file system)."""
     ray_address: str | None = None

@@ -13,7 +13,7 @@ ObsMode = Literal["object", "rgb"]
 #: The policy's reward: R_gt (the ground-truth rule) or R_d (the learned reward detector).
 RewardKind = Literal["oracle", "learned"]
 #: Where work runs: a local process pool, or Ray tasks.
-Executor = Literal["local", "ray"]
+ExecutorKind = Literal["local", "ray"]
 #: The policy's task: the paper's "in", or all six relations.
 Task = Literal["in", "relations"]
 #: How a multi-relation policy is told the relation.

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from narrated.config.choices import Executor, Split
+from narrated.config.choices import ExecutorKind, Split
 from narrated.errors import ConfigError, check_fields, validate_on_init
 
 
@@ -25,7 +25,7 @@ class Config:
     """Width and height of the rendered frames, in pixels."""
     workers: int = 1
     """Processes (or Ray tasks in flight), each with its own physics client."""
-    executor: Executor = "local"
+    executor: ExecutorKind = "local"
     """Where the videos are made: "local" (a process pool of --workers) or "ray" (one Ray task per video)."""
     ray_address: str | None = None
     """With --executor ray: "auto" (this machine's cluster), "ray://host:10001", or None for a local Ray."""

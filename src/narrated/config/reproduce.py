@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal, get_args
 
-from narrated.config.choices import Executor
+from narrated.config.choices import ExecutorKind
 from narrated.errors import check_fields, validate_on_init
 
 #: A stage of the pipeline, in the order they run.
@@ -27,7 +27,7 @@ class Config:
     """Stages to redo even if cached: data, rewards, figures, policies, relations, report."""
     seed: int = 0
     """Base seed of every stage."""
-    executor: Executor = "local"
+    executor: ExecutorKind = "local"
     """Where the policy stages' runs train: local processes or one Ray task per run (same numbers)."""
     ray_address: str | None = None
     """With --executor ray: "auto", "ray://host:10001", or None for a local Ray."""

@@ -15,9 +15,11 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import get_args
 
 import numpy as np
 
+from narrated.config.choices import NegativeScope
 from narrated.reward.scenes import BoxExamples
 from narrated.reward.train import PairSet, example_features
 
@@ -173,7 +175,7 @@ EXCLUSIVE = {
 #: Which other demonstrations `narrated_negative_pairs` draws from: the same two objects (matched
 #: labels), a reference of the same kind (its label's last word: "bowl" of "blue bowl") with any
 #: subject, or any pair.
-NEGATIVE_SCOPES = ("pair", "reference", "any")
+NEGATIVE_SCOPES: tuple[str, ...] = get_args(NegativeScope)
 
 
 def _scope_key(pair: str, scope: str) -> str:
@@ -183,7 +185,7 @@ def _scope_key(pair: str, scope: str) -> str:
 
 
 def narrated_negative_pairs(demos: DemonstrationExamples, with_size: bool, per_positive: int = 3,
-                            seed: int = 0, scope: str = "pair") -> PairSet:
+                            seed: int = 0, scope: NegativeScope = "pair") -> PairSet:
     """Negatives read from the narration of other demonstrations of the same two objects.
 
     A last frame of a demonstration narrated "the duck is behind the box" shows the duck *not* in the
@@ -280,7 +282,7 @@ def _exclusive_candidates(rows: BoxExamples, segments: np.ndarray, scope: str) -
 
 
 def mined_negative_sampler(demos: DemonstrationExamples, with_size: bool, model, vocab, fixed: PairSet,
-                           per_positive: int = 3, scope: str = "reference",
+                           per_positive: int = 3, scope: NegativeScope = "reference",
                            ) -> Callable[[np.random.Generator], PairSet]:
     """The `fixed` pairs plus, each epoch, the `per_positive` narrated negatives the model scores highest.
 
