@@ -373,12 +373,14 @@ class Staged:
         self._write_record(digest)
         return self.folder
 
-    def finish(self, last: tuple[str, ...] = ("config.json",)) -> None:
-        """Upload the local folder to the store (`publish`) and note what the store now holds."""
-        publish(self.folder, self.url, self.options, last)
+    def finish(self, last: tuple[str, ...] = ("config.json",)) -> int:
+        """Upload the local folder to the store (`publish`) and note what the store now holds; returns the
+        number of files uploaded."""
+        count = publish(self.folder, self.url, self.options, last)
         store = Store(self.url, self.options)
         self._write_record(_digest({rel: info for rel, info in store.listing(fresh=True).items()
                                     if not _is_temporary(rel)}))
+        return count
 
     def _write_record(self, digest: str) -> None:
         tmp = self._record.with_name(f".{self._record.name}.tmp-{uuid.uuid4().hex[:8]}")
@@ -393,9 +395,9 @@ def staged(location: str | os.PathLike, options: dict[str, Any] | str | None = N
     A local path (or ``file://`` URL) is that folder itself, and nothing else happens. For a store URL the
     folder is ``<cache>/outputs/<url key>/<last part of the URL>``, filled with what the store holds (so
     ``--resume`` continues a run another machine uploaded); when the block ends without an exception it is
-    uploaded with `publish` (atomic per file, the record named in `last` last). A run that fails or is killed
-    uploads nothing and leaves the local folder as it was, so that running it again with ``--resume``
-    continues it.
+    uploaded with `publish` (atomic per file, the record named in `last` last; one line says so). A run
+    that fails or is killed uploads nothing and leaves the local folder as it was, so that running it again
+    with ``--resume`` continues it.
     """
     import contextlib
 
@@ -406,6 +408,6 @@ def staged(location: str | os.PathLike, options: dict[str, Any] | str | None = N
             return
         stage = Staged(str(location), options, what)
         yield stage.prepare()
-        stage.finish(last)
+        print(f"{stage.url}: uploaded {stage.finish(last)} files (written in {stage.folder})")
 
     return manage()

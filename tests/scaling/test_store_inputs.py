@@ -105,6 +105,26 @@ def test_finetune_reads_the_dataset_from_s3_and_writes_its_checkpoint_there(s3_s
     assert len(vocab) == model.config.vocab_size
 
 
+def test_pretrain_to_s3_then_finetune_from_that_init(s3_server, store_env, local_reference, tmp_path, capsys):
+    data, init = _url(s3_server, "chain/nvd"), _url(s3_server, "chain/pretrained")
+    publish(local_reference, data)
+    pretrain = ["pretrain", "--images", "16", "--epochs", "1", "--no-progress", "--runs", "None"]
+    finetune = ["finetune", "--epochs", "1", "--no-progress", "--runs", "None"]
+    main([*pretrain, "--out", str(tmp_path / "pre")])
+    main([*finetune, "--init", str(tmp_path / "pre"), "--data", str(local_reference), "--out", str(tmp_path / "a")])
+    capsys.readouterr()
+    main([*pretrain, "--out", init])
+    assert f"{init}: uploaded " in capsys.readouterr().out  # one line says where the checkpoint went
+    main([*finetune, "--init", init, "--data", data, "--out", str(tmp_path / "b")])
+    store = Store(init, parse_options(s3_server["options"]))
+    pre = _bytes(tmp_path / "pre")
+    assert set(store.files()) == set(pre) >= {"static.npz", "model.safetensors", "config.json"}
+    assert store.fs.cat_file(store.path("model.safetensors")) == pre["model.safetensors"]
+    a, b = _bytes(tmp_path / "a"), _bytes(tmp_path / "b")
+    for name in ("model.safetensors", "vocab.json", "trainer.safetensors"):
+        assert a[name] == b[name], name
+
+
 def test_staged_uploads_only_a_finished_run_and_resumes_from_the_store(s3_server, store_env, monkeypatch):
     url = _url(s3_server, "staged/run")
     with pytest.raises(RuntimeError), staged(url) as out:
