@@ -107,7 +107,7 @@ def build_benchmark(
     rng = np.random.default_rng(BENCHMARK_SEED_BASE + seed)
     subjects = subjects_for(split)
     colors = list(COLORS)
-    renderer = PairRenderer(image_size, BENCHMARK_SEED_BASE + seed)
+    renderer = PairRenderer(image_size)
     camera = renderer.scene.camera
     rows = []
     try:

@@ -39,7 +39,7 @@ def retrieval_pool(count: int = 75, seed: int = 0):
     from narrated.sim.assets import asset
 
     rng = np.random.default_rng(BENCHMARK_SEED_BASE + RETRIEVAL_SEED_OFFSET + seed)
-    renderer = PairRenderer((128, 128), seed)
+    renderer = PairRenderer((128, 128))
     images, boxes, truths = [], [], []
     placements = ("in", "behind", "in front of", "left of", "right of", "random")
     try:

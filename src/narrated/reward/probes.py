@@ -72,7 +72,7 @@ def far_probe(per_pair: int = 6, seed: int = 0, split: Split = "seen", distance:
         image_size: (width, height).
     """
     rng = np.random.default_rng(PROBE_SEED_BASE + seed)
-    renderer = PairRenderer(image_size, PROBE_SEED_BASE + seed)
+    renderer = PairRenderer(image_size)
     rows, kept_angles, kept_radii = [], [], []
     try:
         for container in catalogue("container", split):
@@ -110,7 +110,7 @@ def large_in_small_probe(per_pair: int = 8, seed: int = 0, split: Split = "seen"
     containers = catalogue("container", split)
     small = [c for c in containers if min(c.dims[:2]) <= SMALL_CONTAINER] or [min(containers, key=lambda c: c.dims[0])]
     large = [s for s in subjects_for(split) if subject_extent(s) >= LARGE_SUBJECT]
-    renderer = PairRenderer(image_size, PROBE_SEED_BASE + LARGE_IN_SMALL_OFFSET + seed)
+    renderer = PairRenderer(image_size)
     rows = []
     try:
         for container in small:

@@ -129,11 +129,11 @@ class PairRenderer:
     """Renders two assets in a chosen configuration and returns their boxes.
 
     Args:
-        image_size: (width, height) of the renders.
-        seed: seed of the scene (the caller passes its own generator to `render_pair`).
+        image_size: (width, height) of the renders. Every random draw is the caller's: it passes its own
+            generator to `render_pair`.
     """
 
-    def __init__(self, image_size: tuple[int, int] = (128, 128), seed: int = 0) -> None:
+    def __init__(self, image_size: tuple[int, int] = (128, 128)) -> None:
         from narrated.sim.scene import TabletopScene
 
         self.scene = TabletopScene(image_size=image_size, with_robot=False)

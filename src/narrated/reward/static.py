@@ -116,7 +116,7 @@ def build_static_set(
     rng = np.random.default_rng(seed)
     subjects = subjects_for(split)
     colors = list(COLORS)
-    renderer = PairRenderer(image_size, seed)
+    renderer = PairRenderer(image_size)
     rows: list[tuple] = []
     try:
         with tqdm(total=size, desc="static images", disable=not progress, leave=False) as bar:
