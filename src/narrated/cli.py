@@ -20,6 +20,10 @@ import traceback
 from collections.abc import Callable
 from typing import NamedTuple
 
+import tyro
+
+from narrated.errors import NarratedError, check_fields, check_paths, deferred_validation
+
 
 class Command(NamedTuple):
     """A command: the module of its ``Config`` and the ``"module:function"`` that runs it."""
@@ -101,10 +105,6 @@ def main(argv: list[str] | None = None) -> None:
 
 def _parse(argv: list[str], command: str | None):
     """The command's config and name; tyro's multi-line usage errors become one line."""
-    import tyro
-
-    from narrated.errors import deferred_validation
-
     configs = {name: importlib.import_module(entry.config).Config for name, entry in COMMANDS.items()}
     captured = io.StringIO()
     try:
@@ -129,8 +129,6 @@ def _parse(argv: list[str], command: str | None):
 def _prepare(config) -> None:
     """Check the config before any work: the shared field rules (`narrated.errors.check_fields`), its own
     `validate()`, then its files and folders (`narrated.errors.check_paths`, its own `check_paths()`)."""
-    from narrated.errors import check_fields, check_paths
-
     check_fields(config)
     if callable(getattr(config, "validate", None)):
         config.validate()
@@ -181,8 +179,6 @@ def argv_hint(message: str) -> bool:
 
 def describe(error: BaseException) -> tuple[int | None, str]:
     """(exit code, one-line message) of an error the user can act on; (None, "") for a bug."""
-    from narrated.errors import NarratedError
-
     if isinstance(error, NarratedError):
         return error.exit_code, _one_line(str(error))
     if isinstance(error, OSError) and error.errno in _OS_HINTS:
