@@ -35,6 +35,7 @@ class Config(CheckedNested):
     seed: int = 0
     """Seed of initialisation (from scratch), shuffling and negative sampling."""
     train: Training = RelationTraining(epochs=15)
+    """How the relation module is optimised (its flags are flat: --epochs, not --train.epochs)."""
     narrated_negatives: int = 3
     """Also this many negatives per last frame from other demonstrations of the same pair whose narrated
     relation excludes this one (`narrated.reward.pairs.narrated_negative_pairs`; 0: only the first frames,
@@ -65,6 +66,7 @@ class Config(CheckedNested):
     lifting, carrying; `narrated.reward.pairs.later_negative_frames`). A variant, off by default: in our
     runs it lowered the benchmark (a lifted subject's box looks "behind", and is then taught as not)."""
     model: Shape = RelationShape()
+    """The shape of a freshly built relation module; one loaded from a checkpoint keeps its own."""
     resume: bool = False
     """Continue an interrupted run from the trainer state saved in `out`."""
     runs: Path | None = Path("runs")

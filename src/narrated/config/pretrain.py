@@ -28,7 +28,9 @@ class Config(CheckedNested):
     seed: int = 0
     """Seed of the static set, initialisation and training."""
     train: Training = RelationTraining(epochs=30, lr=DEFAULT_LR)
+    """How the relation module is optimised (its flags are flat: --epochs, not --train.epochs)."""
     model: Shape = RelationShape()
+    """The shape of a freshly built relation module; one loaded from a checkpoint keeps its own."""
     resume: bool = False
     """Continue an interrupted run from the trainer state saved in `out`."""
     runs: Path | None = Path("runs")
