@@ -1,6 +1,6 @@
 """Datasets and checkpoints read from (and checkpoints written to) an S3 server (moto, on 127.0.0.1).
 
-`narrated.storage.fetch` copies a store folder into the local cache once, again only when the store's files
+`narrated.staging.fetch` copies a store folder into the local cache once, again only when the store's files
 change, never leaving a half copy that looks complete; `staged` + `publish` write a command's checkpoint
 locally and upload it. The commands read and write through them: the same bytes as with local folders.
 """
@@ -16,7 +16,8 @@ from scaling_helpers import free_port
 
 from narrated.cli import main
 from narrated.errors import PathError
-from narrated.storage import Store, fetch, parse_options, publish, staged
+from narrated.staging import fetch, publish, staged
+from narrated.storage import Store, parse_options
 
 
 @pytest.fixture

@@ -113,7 +113,7 @@ def load_policy(directory: str | Path) -> Policy:
     from narrated.goals import RELATIONS
     from narrated.policy.envs.place import ACTIONS, observation_space
     from narrated.policy.nets import policy_kwargs
-    from narrated.storage import fetch
+    from narrated.staging import fetch
 
     directory = fetch(directory, what="policy")  # a store URL: its local copy
     meta = _read_meta(directory)

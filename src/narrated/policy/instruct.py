@@ -20,7 +20,7 @@ from narrated.policy.rewards import load_detector
 from narrated.policy.video import record_rollout, save_rollout_video
 from narrated.seeds import TEST_SEED_START
 from narrated.sim.assets import color_in, lookup
-from narrated.storage import fetch
+from narrated.staging import fetch
 
 #: The multi-relation R_d policy shipped in the package (`narrated train-policy --task relations --reward learned`).
 DEFAULT_POLICY = Path(__file__).parent / "default"

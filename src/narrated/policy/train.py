@@ -27,7 +27,8 @@ from narrated.policy.evaluate import evaluate, sb3_actor
 from narrated.policy.nets import PaperDQN, RandomShiftReplayBuffer, policy_kwargs, policy_name
 from narrated.policy.table2b import evaluate_relations
 from narrated.seeds import train_env_seed
-from narrated.storage import is_remote, local_folder, staged
+from narrated.staging import staged
+from narrated.storage import is_remote, local_folder
 
 
 @dataclass
@@ -201,7 +202,7 @@ def _jsonable(config: Config) -> dict:
 
 def run(config: Config) -> None:
     """The `narrated train-policy` command; a store URL as --output: this run's folder is written locally
-    (resuming from what the store holds) and uploaded when it is done (`narrated.storage.staged`)."""
+    (resuming from what the store holds) and uploaded when it is done (`narrated.staging.staged`)."""
     if not is_remote(config.output):
         return _run(replace(config, output=local_folder(config.output)))
     with staged(f"{str(config.output).rstrip('/')}/{config.run_name()}", what="--output") as out:

@@ -135,7 +135,7 @@ def load_checkpoint(folder: str | Path):
 
     from narrated.reward.model import ModelConfig, RelationModule
     from narrated.reward.vocab import Vocabulary
-    from narrated.storage import fetch
+    from narrated.staging import fetch
 
     folder = fetch(folder, what="checkpoint")  # a store URL: its local copy
     config = read_config(folder)

@@ -36,7 +36,7 @@ from narrated.reward.scenes import BoxExamples
 from narrated.reward.train import TrainSettings, train
 from narrated.reward.vocab import Vocabulary
 from narrated.seeds import NARRATED_NEGATIVES_OFFSET
-from narrated.storage import fetch, staged
+from narrated.staging import fetch, staged
 
 __all__ = ["Config", "finetune", "grow_vocabulary", "initial_model", "negative_sampler", "run"]
 

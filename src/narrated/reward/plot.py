@@ -5,7 +5,7 @@ from __future__ import annotations
 from narrated.config.plot import Config
 from narrated.reward.detector import DEFAULT_CHECKPOINT
 from narrated.reward.figures import draw_all
-from narrated.storage import fetch
+from narrated.staging import fetch
 
 
 def run(config: Config) -> None:

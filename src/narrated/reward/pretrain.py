@@ -26,7 +26,7 @@ from narrated.reward.train import TrainSettings, save_trainer_state, train
 from narrated.reward.visual_genome import load_visual_genome
 from narrated.reward.vocab import Vocabulary
 from narrated.sim.assets import COLORS, catalogue
-from narrated.storage import fetch, staged
+from narrated.staging import fetch, staged
 
 __all__ = ["Config", "epoch_checkpointer", "extra_words", "pretrain", "run", "run_folder", "static_examples"]
 
