@@ -32,6 +32,14 @@ def _plt():
     return plt
 
 
+def _save(plt, fig, path: Path) -> Path:
+    """Lay out, write and close a figure; its path."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def retrieval_pool(count: int = 75, seed: int = 0):
     """`count` renders of an orange and a bowl in random relations: (rgb list, BoxExamples rows, truths)."""
     from narrated.reward.scenes import PairRenderer
@@ -75,11 +83,7 @@ def draw_retrieval(detectors: dict, out: Path, seed: int = 0) -> Path:
             ax.set_yticks([])
         axes[row, 0].set_ylabel(f"{name}\n{relation}", fontsize=7)
     fig.suptitle("Top-5 of 75 images (red = wrong)", fontsize=9)
-    fig.tight_layout()
-    path = Path(out) / "retrieval.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, Path(out) / "retrieval.png")
 
 
 def draw_attention(detectors: dict, out: Path, sentences=UNSEEN_SENTENCES) -> Path:
@@ -96,11 +100,7 @@ def draw_attention(detectors: dict, out: Path, sentences=UNSEEN_SENTENCES) -> Pa
         ax.tick_params(axis="y", labelsize=6)
     np.atleast_1d(axes)[0].legend(fontsize=7)
     fig.suptitle("BiLSTM attention on unseen sentences", fontsize=9)
-    fig.tight_layout()
-    path = Path(out) / "attention.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, Path(out) / "attention.png")
 
 
 def draw_score_over_time(detectors: dict, dataset: Path, out: Path, segments: int = 6) -> Path:
@@ -143,11 +143,7 @@ def draw_score_over_time(detectors: dict, dataset: Path, out: Path, segments: in
     ax.set_xlabel("frame")
     ax.set_ylabel("score - threshold")
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    path = Path(out) / "score_over_time.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, Path(out) / "score_over_time.png")
 
 
 def test_video(cache: Path) -> Path:
