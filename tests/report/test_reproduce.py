@@ -2,6 +2,7 @@
 
 import json
 from dataclasses import replace
+from pathlib import Path
 
 import pytest
 
@@ -72,12 +73,15 @@ def test_policy_stages_run_the_benchmark_with_the_stage_folder_detector_and_exec
     monkeypatch.setattr(benchmark, "measure", lambda config, on_run=None: seen.append(config) or "table")
     config = reproduce.Config(out=tmp_path, executor="ray", ray_address="auto")
     stages = {stage.name: stage for stage in reproduce.build_stages(config)}
-    rewards = RewardsResult([], [], "", "", "", str(tmp_path / "hardneg"))
+    from narrated.reward.detector import DEFAULT_CHECKPOINT
+
+    hardneg = Path(DEFAULT_CHECKPOINT)  # a real reward checkpoint, as the rewards stage hands on
+    rewards = RewardsResult([], [], "", "", "", str(hardneg))
     ctx = SimpleNamespace(folder=tmp_path / "policies", inputs={"rewards": rewards}, advance=lambda fraction: None)
     budget, shared = stages["policies"].run.args
     assert reproduce._measure(budget, shared, ctx) == "table"
     (ran,) = seen
-    assert (ran.output, ran.detector) == (ctx.folder, tmp_path / "hardneg")
+    assert (ran.output, ran.detector) == (ctx.folder, hardneg)
     assert (ran.executor, ran.ray_address) == ("ray", "auto")
     assert ran.task == "in" and ran.seeds == (0,)
     # the executor is how the runs are placed, not what they make: it is not part of a stage's key

@@ -15,14 +15,24 @@ from __future__ import annotations
 import csv
 import resource
 import time
+import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+import torch
+from rich.console import Console
+from rich.table import Table
+
 from narrated.config.benchmark_policies import Config
 from narrated.errors import BenchmarkError, ConfigError
+from narrated.executors import Resources, check_executor, make_executor
 from narrated.policy import table2b
+from narrated.policy.checkpoint import load_policy
+from narrated.policy.envs.tasks import weights_problem
 from narrated.policy.table2b import cell, device, evaluate_in, load_scorer
+from narrated.policy.train import Config as TrainConfig
+from narrated.policy.train import train
 
 __all__ = ["BenchmarkError", "Config", "PolicyRun", "Table2", "measure", "plot_curves", "run", "table_rows"]
 
@@ -120,8 +130,6 @@ def measure(config: Config, on_run: Callable[[float], None] | None = None) -> Ta
     `on_run` is called with the fraction of runs done. Raises `BenchmarkError` (after writing the finished
     rows) if any run failed.
     """
-    from narrated.executors import check_executor
-
     check_executor(config.executor, config.ray_address, config.gpus_per_run)
     if config.executor == "ray":  # the tasks may run in another folder: give them absolute paths
         config = replace(config, output=Path(config.output).resolve())
@@ -132,8 +140,6 @@ def measure(config: Config, on_run: Callable[[float], None] | None = None) -> Ta
 
 
 def _measure_relations(config: Config, on_run) -> list:
-    from narrated.policy.envs.tasks import weights_problem
-
     problem = weights_problem(config.relation_weights)
     if problem:
         raise ConfigError(f"--relation-weights: {problem}")
@@ -159,8 +165,6 @@ def _jobs(config: Config) -> list[tuple[str, str, bool, int]]:
 
 
 def _measure_in(config: Config, on_run) -> list[PolicyRun]:
-    from narrated.executors import Resources, make_executor
-
     out = Path(config.output)
     jobs = _jobs(config)
     started = time.time()
@@ -197,8 +201,6 @@ def _measure_in(config: Config, on_run) -> list[PolicyRun]:
 
 def _run_job(args) -> PolicyRun | str:
     """One run in a worker: its `PolicyRun`, or its traceback if it failed (the other runs go on)."""
-    import traceback
-
     try:
         return train_and_evaluate(*args)
     except Exception:  # noqa: BLE001  (reported by the parent, which keeps the other runs' rows)
@@ -207,12 +209,6 @@ def _run_job(args) -> PolicyRun | str:
 
 def train_and_evaluate(config: Config, job: tuple[str, str, bool, int]) -> PolicyRun:
     """Train one (network, reward, shaped, seed) run of Table 2 and evaluate it on seen and unseen objects."""
-    import torch
-
-    from narrated.policy.checkpoint import load_policy
-    from narrated.policy.train import Config as TrainConfig
-    from narrated.policy.train import train
-
     obs, reward, shaped, seed = job
     torch.set_num_threads(1)
     rgb = obs == "rgb"
@@ -247,9 +243,6 @@ def table_rows(runs: list[PolicyRun]) -> list[list[str]]:
 
 
 def _print_table(runs: list[PolicyRun], wall_s: float, markdown: Path | None = None) -> None:
-    from rich.console import Console
-    from rich.table import Table
-
     table = Table(title=f"Table 2 (measured in {wall_s / 60:.1f} min)")
     for column in TABLE_HEADER:
         table.add_column(column)

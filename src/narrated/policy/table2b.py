@@ -11,12 +11,22 @@ finish), ``table2b.md`` and ``learning_curves_relations.png`` (test success per 
 
 from __future__ import annotations
 
+import csv
 import time
+import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+import torch
+from stable_baselines3.common.callbacks import BaseCallback
+
 from narrated.errors import BenchmarkError
+from narrated.executors import Resources, make_executor
 from narrated.goals import RELATIONS
+from narrated.policy.checkpoint import load_policy
+from narrated.policy.envs.place import EPISODE_STEPS, PlaceObjectEnv
+from narrated.policy.evaluate import evaluate, sb3_actor
 from narrated.seeds import TEST_SEED_START
 
 SPLITS = ("seen", "unseen")
@@ -50,9 +60,6 @@ class RelationRun:
 def evaluate_relations(act, obs_mode: str, episodes: int, relations=RELATIONS, seed_start: int | None = None,
                        goal_encoding: str = "onehot", splits=SPLITS) -> dict:
     """{(relation, split): success by the rule} of a six-relation policy, `episodes` test episodes each."""
-    from narrated.policy.envs.place import PlaceObjectEnv
-    from narrated.policy.evaluate import evaluate
-
     success = {}
     for relation in relations:
         for split in splits:
@@ -67,9 +74,6 @@ def evaluate_relations(act, obs_mode: str, episodes: int, relations=RELATIONS, s
 
 def evaluate_in(act, obs_mode: str, episodes: int) -> dict[str, float]:
     """{split: success by the rule} of an "in" policy on ``PlaceObject-v0``'s test episodes, seen and unseen."""
-    from narrated.policy.envs.place import PlaceObjectEnv
-    from narrated.policy.evaluate import evaluate
-
     success = {}
     for split in SPLITS:
         env = PlaceObjectEnv(obs_mode=obs_mode, split=split)
@@ -101,10 +105,7 @@ def train_relations(reward: str, seed: int, timesteps: int, output: Path, test_e
 
     `detector` is the reward detector folder of R_d (None: the shipped one).
     """
-    import torch
-
-    from narrated.policy.checkpoint import load_policy
-    from narrated.policy.train import Config as TrainConfig
+    from narrated.policy.train import Config as TrainConfig  # deferred: policy.train imports this module
     from narrated.policy.train import train
 
     torch.set_num_threads(1)
@@ -131,11 +132,6 @@ class RelationCurve:
         self.curve: dict[str, list[tuple[int, float]]] = {r: [] for r in RELATIONS}
 
     def make(self):
-        from stable_baselines3.common.callbacks import BaseCallback
-
-        from narrated.policy.envs.place import EPISODE_STEPS
-        from narrated.policy.evaluate import sb3_actor
-
         outer = self
 
         class Curve(BaseCallback):
@@ -153,8 +149,6 @@ class RelationCurve:
 
 
 def _run_job(args) -> RelationRun | str:
-    import traceback
-
     try:
         return train_relations(**args)
     except Exception:  # noqa: BLE001  (reported by the parent, which keeps the other runs)
@@ -167,8 +161,6 @@ def run_table(rewards, seeds, timesteps: int, specialist_timesteps: int, output:
               **train_overrides) -> list[RelationRun]:
     """All of Table 2b's runs (in `workers` processes, or Ray tasks with ``executor="ray"``); prints and writes
     the table. Failed runs raise at the end."""
-    from narrated.executors import Resources, make_executor
-
     output = Path(output).resolve() if executor == "ray" else Path(output)  # Ray tasks may run elsewhere
     output.mkdir(parents=True, exist_ok=True)
     if gpus_per_run:  # a run given a GPU trains on it
@@ -208,8 +200,6 @@ def run_table(rewards, seeds, timesteps: int, specialist_timesteps: int, output:
 
 
 def _append_csv(path: Path, run: RelationRun) -> None:
-    import csv
-
     new = not path.exists()
     with path.open("a", newline="") as handle:
         writer = csv.writer(handle)
@@ -231,8 +221,6 @@ def cell(values: list[float]) -> str:
 
 def table_rows(runs: list[RelationRun]) -> list[list[str]]:
     """Table 2b's rows: (policy (reward), split, one cell per relation, average, seeds)."""
-    import numpy as np
-
     names = {"oracle": "R_gt", "learned": "R_d"}
     rows = []
     for policy in ("multi", "specialist"):
@@ -267,7 +255,6 @@ def plot_curves(runs: list[RelationRun], path: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
 
     rewards = [r for r in ("oracle", "learned") if any(run.reward == r and run.curve for run in runs)]
     if not rewards:

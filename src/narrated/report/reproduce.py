@@ -26,10 +26,24 @@ from functools import partial
 from pathlib import Path
 from typing import Literal
 
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+from narrated import __version__
 from narrated.config.reproduce import STAGES, Config
+from narrated.demos.dataset import NVDDataset
+from narrated.policy import benchmark as policy_benchmark
+from narrated.policy.instruct import Config as InstructConfig
+from narrated.policy.instruct import instruct
 from narrated.report.budget import Budget, DataBudget, PolicyBudget, make_budget
 from narrated.report.html import Table
 from narrated.report.results import DataResult, FiguresResult, ReportResult, RewardsResult, SectionResult
+from narrated.report.stages import Stage, run_pipeline
+from narrated.report.summary import build_report
+from narrated.reward.benchmark import bias_sweep, demonstration_dataset, run_seed, summarise
+from narrated.reward.detector import RewardDetector
+from narrated.reward.figures import draw_all
+from narrated.reward.report import write_outputs
 
 #: The modules whose code decides each stage's output (part of its cache key: editing them re-runs it).
 SOURCES = {
@@ -48,12 +62,6 @@ def run(config: Config, budget: Budget | None = None) -> None:
 
     `budget` replaces the built-in one that ``config.budget`` names (for tests and custom runs).
     """
-    from rich.console import Console
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
-    from narrated import __version__
-    from narrated.report.stages import run_pipeline
-
     console = Console()
     stages = build_stages(config, budget)
     with Progress(
@@ -99,8 +107,6 @@ class Shared:
 
 def build_stages(config: Config, budget: Budget | None = None):
     """The pipeline's stages for this configuration (and `budget`, default the one `config.budget` names)."""
-    from narrated.report.stages import Stage
-
     budget = make_budget(config.budget, config.seed) if budget is None else budget
     shared = Shared(Path(config.out) / "cache", budget.name, config.seed, config.executor, config.ray_address)
     parts = {"data": budget.data, "rewards": budget.rewards, "figures": {}, "policies": budget.policies,
@@ -124,9 +130,6 @@ def build_stages(config: Config, budget: Budget | None = None):
 
 def _data(budget: DataBudget, shared: Shared, ctx) -> DataResult:
     """Generate the demonstration videos of every reward seed (into the shared cache)."""
-    from narrated.demos.format import NVDDataset
-    from narrated.reward.benchmark import demonstration_dataset
-
     datasets, videos, demos, success = [], 0, 0, 0
     for index in range(budget.seeds):
         path = demonstration_dataset(shared.cache, budget.videos, shared.seed + index, progress=False)
@@ -143,9 +146,6 @@ def _data(budget: DataBudget, shared: Shared, ctx) -> DataResult:
 
 def _rewards(budget, shared: Shared, ctx) -> RewardsResult:
     """Train Pretrained / RandomNeg / HardNeg / HardNeg-scratch per seed and measure Table 1."""
-    from narrated.reward.benchmark import bias_sweep, run_seed, summarise
-    from narrated.reward.report import write_outputs
-
     config = replace(budget, out=ctx.folder, cache=shared.cache)
     began = time.perf_counter()
     per_seed = []
@@ -161,8 +161,6 @@ def _rewards(budget, shared: Shared, ctx) -> RewardsResult:
 
 
 def _figures(budget: dict, shared: Shared, ctx) -> FiguresResult:
-    from narrated.reward.figures import draw_all
-
     rewards: RewardsResult = ctx.inputs["rewards"]
     paths = draw_all(Path(rewards.pretrained), Path(rewards.hardneg), ctx.folder, cache=shared.cache)
     return FiguresResult([str(p) for p in paths])
@@ -170,19 +168,13 @@ def _figures(budget: dict, shared: Shared, ctx) -> FiguresResult:
 
 def _measure(budget: PolicyBudget, shared: Shared, ctx):
     """`narrated.policy.benchmark.measure` on the stage's config, with R_d's detector from the rewards stage."""
-    from narrated.policy.benchmark import measure
-
     config = replace(budget.benchmark, output=ctx.folder, detector=Path(ctx.inputs["rewards"].hardneg),
                      executor=shared.executor, ray_address=shared.ray_address)
-    return measure(config, on_run=lambda fraction: ctx.advance(0.9 * fraction))
+    return policy_benchmark.measure(config, on_run=lambda fraction: ctx.advance(0.9 * fraction))
 
 
 def _rollouts(policy_dir: str, sentences: tuple[str, ...], ctx, stem: str) -> list[list[str]]:
     """One rollout video per instruction, carried out by the policy and judged by the stage's detector."""
-    from narrated.policy.instruct import Config as InstructConfig
-    from narrated.policy.instruct import instruct
-    from narrated.reward.detector import RewardDetector
-
     detector, videos = RewardDetector.load(ctx.inputs["rewards"].hardneg), []
     for index, sentence in enumerate(sentences):
         path = ctx.folder / f"{stem}_{index}.mp4"
@@ -236,8 +228,6 @@ def _relations(budget: PolicyBudget, shared: Shared, ctx) -> SectionResult:
 
 
 def _report(budget: dict, shared: Shared, ctx) -> ReportResult:
-    from narrated.report.summary import build_report
-
     index = build_report(ctx.inputs, ctx.folder.parent, shared.budget, shared.seed,
                          report_folder=shared.cache.parent / "report")
     return ReportResult(str(index))
