@@ -78,6 +78,36 @@ def _reverse_rows(table):
     return table.take(pa.array(range(table.num_rows - 1, -1, -1)))
 
 
+def _column(name: str, values):
+    """Replace column `name` with `values(table)` (a pyarrow array)."""
+    return _frames(lambda t: t.set_column(t.column_names.index(name), name, values(t)))
+
+
+def _boxes(change):
+    """Change every box of every frame with `change(box dict)`."""
+    def edit(table):
+        import pyarrow as pa
+
+        rows = table.to_pylist()
+        for row in rows:
+            row["boxes"] = [change(dict(box)) for box in row["boxes"]]
+        return pa.Table.from_pylist(rows, schema=table.schema)
+
+    return _frames(edit)
+
+
+def _ints(table):
+    import pyarrow as pa
+
+    return pa.array(range(table.num_rows), pa.int64())
+
+
+def _strings(table):
+    import pyarrow as pa
+
+    return pa.array([str(v) for v in table["boxes"].to_pylist()], pa.string())
+
+
 def _second_cue_timing(text: str, new: str, cue: int = 1) -> str:
     lines = text.splitlines()
     timing = [i for i, line in enumerate(lines) if "-->" in line][cue]
@@ -129,6 +159,19 @@ CASES = [
     Case("frames-rows-reordered", FT, 2, "out of order or repeated", _frames(_reverse_rows)),
     Case("frames-no-boxes", FT, 2, "has no boxes column", _frames(lambda t: t.drop_columns(["boxes"]))),
     Case("frames-links-outside", FT, 2, "leads outside", _link_outside("", "frames.parquet")),
+    # a second, independent battery (helper h5, /tmp/h5/battery.py)
+    Case("info-not-object", FT, 2, "info.json holds [1, 2], not a JSON object",
+         lambda r: (r / "meta" / "info.json").write_text("[1, 2]")),
+    Case("info-null", FT, 2, "info.json holds null", lambda r: (r / "meta" / "info.json").write_text("null")),
+    Case("episodes-empty", FT, 2, "episodes.jsonl lists no videos",
+         lambda r: (r / "meta" / "episodes.jsonl").write_text("\n")),
+    Case("frames-video-id-not-string", FT, 2, "video_id is int64, not string", _column("video_id", _ints)),
+    Case("frames-boxes-not-structs", FT, 2, "boxes is string, not a list of", _column("boxes", _strings)),
+    Case("frames-box-nan", FT, 2, "has a box with a NaN or infinite coordinate",
+         _boxes(lambda b: {**b, "x1": float("nan")})),
+    Case("frames-box-inf", FT, 2, "has a box with a NaN or infinite coordinate",
+         _boxes(lambda b: {**b, "y2": float("inf")})),
+    Case("frames-box-reversed", FT, 2, "frame 0 has a box with no area", _boxes(lambda b: {**b, "x1": b["x2"] + 3})),
     Case("no-segments", FT, 2, "no usable demonstration segments",
          _edit_vtt(lambda t: "WEBVTT\n\n1\n00:00:00.000 --> 00:00:07.000\nhello there everyone\n")),
 ]
@@ -141,6 +184,15 @@ def test_damaged_dataset_is_refused_with_one_line(case, cli, paths, tmp_path):
     assert_one_line_error(outcome, "finetune", case.code, case.message)
     assert outcome.changed == set(), outcome.changed
     assert_nothing_half_written(tmp_path)
+
+
+def test_a_byte_order_mark_in_the_metadata_is_read(paths):
+    from narrated.demos.dataset import NVDDataset
+
+    for name in ("info.json", "episodes.jsonl"):
+        path = Path(paths["copy"]) / "meta" / name
+        path.write_bytes(b"\xef\xbb\xbf" + path.read_bytes())
+    assert len(NVDDataset(paths["copy"]).video_ids) == 1
 
 
 def test_the_undamaged_copy_reads(paths):

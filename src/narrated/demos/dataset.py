@@ -37,9 +37,12 @@ class NVDDataset:
                 "re-run `narrated generate` (it resumes) or `narrated ingest`"
             )
         try:
-            self.info: dict[str, Any] = json.loads(info_path.read_text(encoding="utf-8"))
+            self.info: dict[str, Any] = json.loads(info_path.read_text(encoding="utf-8-sig"))
         except (json.JSONDecodeError, UnicodeDecodeError) as error:
             raise DatasetError(f"{info_path} is not valid JSON ({error}); regenerate the dataset") from error
+        if not isinstance(self.info, dict):
+            raise DatasetError(f"{info_path} holds {json.dumps(self.info)[:40]}, not a JSON object; "
+                               "regenerate the dataset")
         version = self.info.get("format_version")
         if version not in READABLE_VERSIONS:
             raise DatasetError(
@@ -64,7 +67,7 @@ class NVDDataset:
         if not path.is_file():
             raise DatasetError(f"{path} is missing; re-run `narrated generate` (it resumes)")
         episodes = []
-        for number, line in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
+        for number, line in enumerate(path.read_text(encoding="utf-8-sig").splitlines(), start=1):
             if not line.strip():
                 continue
             try:
@@ -77,6 +80,9 @@ class NVDDataset:
         if repeated:
             raise DatasetError(f"{path}: video id(s) {', '.join(repeated)} listed more than once; "
                                "regenerate the dataset")
+        if not episodes:
+            raise DatasetError(f"{path} lists no videos: {self.root} is empty or incomplete; "
+                               "re-run `narrated generate` (it resumes) or `narrated ingest`")
         return episodes
 
     @property
@@ -139,6 +145,7 @@ class NVDDataset:
             missing = [c for c in ("video_id", "frame_index", "boxes") if c not in table.column_names]
             if missing:
                 raise DatasetError(f"{path} has no {', '.join(missing)} column(s); regenerate or re-ingest the dataset")
+            _check_frame_columns(table, path)
             self._frames = table
         return self._frames
 
@@ -155,6 +162,7 @@ class NVDDataset:
             raise DatasetError(f"{self.root / 'frames.parquet'}: the rows of {video_id} are not frames "
                                f"0..{expected - 1} in order ({gaps or 'indices out of order or repeated'}); "
                                "regenerate or re-ingest it")
+        _check_boxes(rows, self.root / "frames.parquet", video_id)
         return rows
 
     def read_frames(self, video_id: str) -> Iterator:
@@ -187,6 +195,49 @@ def _checked_episode(episode: Any, where: str) -> dict[str, Any]:
     if n_frames is not None and (isinstance(n_frames, bool) or not isinstance(n_frames, int) or n_frames < 1):
         raise DatasetError(f"{where}: 'n_frames' is {n_frames!r}, not a positive integer; regenerate the dataset")
     return episode
+
+
+_BOX_FIELDS = ("label", "x1", "y1", "x2", "y2")
+
+
+def _check_frame_columns(table, path: Path) -> None:
+    """Refuse a frame table whose columns have other types than `narrated generate` / `ingest` write."""
+    import pyarrow as pa
+
+    video_id, frame_index, boxes = (table.schema.field(c).type for c in ("video_id", "frame_index", "boxes"))
+    problems = []
+    if not (pa.types.is_string(video_id) or pa.types.is_large_string(video_id)):
+        problems.append(f"video_id is {video_id}, not string")
+    if not pa.types.is_integer(frame_index) and not pa.types.is_floating(frame_index):
+        problems.append(f"frame_index is {frame_index}, not an integer")
+    if not (pa.types.is_list(boxes) or pa.types.is_large_list(boxes)) or not pa.types.is_struct(boxes.value_type) \
+            or any(boxes.value_type.get_field_index(f) < 0 for f in _BOX_FIELDS):
+        problems.append(f"boxes is {boxes}, not a list of {{{', '.join(_BOX_FIELDS)}}} structs")
+    if problems:
+        raise DatasetError(f"{path}: {'; '.join(problems)}; regenerate or re-ingest the dataset")
+
+
+def _check_boxes(rows, path: Path, video_id: str) -> None:
+    """Refuse boxes of one video's rows with a NaN or infinite coordinate, or no area (x2 <= x1, y2 <= y1)."""
+    import numpy as np
+    import pyarrow.compute as pc
+
+    boxes = pc.list_flatten(rows["boxes"])
+    if len(boxes) == 0:
+        return
+    x1, y1, x2, y2 = (np.asarray(pc.struct_field(boxes, f).to_numpy(zero_copy_only=False), dtype=np.float64)
+                      for f in ("x1", "y1", "x2", "y2"))
+    finite = np.isfinite(x1) & np.isfinite(y1) & np.isfinite(x2) & np.isfinite(y2)
+    bad = ~finite | (x2 <= x1) | (y2 <= y1)
+    if bad.any():
+        index = int(np.argmax(bad))
+        owner = np.repeat(np.asarray(rows["frame_index"].to_pylist()), pc.list_value_length(rows["boxes"])
+                          .fill_null(0).to_numpy(zero_copy_only=False))
+        box = (x1[index], y1[index], x2[index], y2[index])
+        what = "a NaN or infinite coordinate" if not finite[index] else "no area (need x2 > x1 and y2 > y1)"
+        raise DatasetError(f"{path}: {video_id} frame {owner[index]} has a box with {what} "
+                           f"({', '.join(f'{v:g}' for v in box)}), {int(bad.sum())} such box(es) in all; "
+                           "regenerate or re-ingest the video")
 
 
 def _checked_frames(frames: Iterator, path: Path, expected: int | None, size: tuple[int, int] | None) -> Iterator:
