@@ -84,6 +84,7 @@ def main(argv: list[str] | None = None) -> None:
     argv = [a for a in argv if a != "--debug"]
     command = argv[0] if argv and argv[0] in COMMANDS else None
     try:
+        _refuse_empty_paths(argv)
         config, name = _parse(argv, command)
         _prepare(config)
         COMMANDS[name].function()(config)
@@ -124,6 +125,19 @@ def _parse(argv: list[str], command: str | None):
         if type(config) is config_class:
             return config, name
     raise AssertionError(f"no command takes a {type(config).__name__}")
+
+
+def _refuse_empty_paths(argv: list[str]) -> None:
+    """Refuse an empty path value (``--out ""``, ``--out=``: an unset shell variable, most likely), which would
+    otherwise mean the current folder."""
+    from narrated.errors import PATH_RULES, ConfigError, flag
+
+    flags = {flag(name) for name in PATH_RULES} | {"--video"}
+    pairs = [(a, b) for a, b in zip(argv, [*argv[1:], None], strict=True) if a in flags]
+    pairs += [tuple(a.split("=", 1)) for a in argv if "=" in a and a.split("=", 1)[0] in flags]
+    for name, value in pairs:
+        if value is not None and not value.strip():
+            raise ConfigError(f"{name} is empty (an unset shell variable?); give a path")
 
 
 def _prepare(config) -> None:
@@ -185,9 +199,16 @@ def describe(error: BaseException) -> tuple[int | None, str]:
         names = " -> ".join(str(n) for n in (error.filename, error.filename2) if n is not None)
         where = f"{names}: " if names else ""
         return 1, _one_line(f"{where}{error.strerror or error}; {_OS_HINTS[error.errno]}")
-    if isinstance(error, MemoryError):
+    if isinstance(error, MemoryError) or "DefaultCPUAllocator: can't allocate memory" in str(error):
         return 1, "out of memory; use smaller settings (fewer videos, images or a smaller batch) or free memory"
+    wrapped = _WRAPPED_OS_ERROR.search(str(error)) if type(error).__name__ == "SafetensorError" else None
+    if wrapped and int(wrapped["errno"]) in _OS_HINTS:  # safetensors reports a failed write as "(os error 27)"
+        number = int(wrapped["errno"])
+        return 1, _one_line(f"{os.strerror(number)} while writing a checkpoint; {_OS_HINTS[number]}")
     return None, ""
+
+
+_WRAPPED_OS_ERROR = re.compile(r"\(os error (?P<errno>\d+)\)")
 
 
 _OS_HINTS = {
@@ -203,6 +224,8 @@ _OS_HINTS = {
     errno.EEXIST: "it already exists: choose another path or remove it",
     errno.ENAMETOOLONG: "the name is too long: choose a shorter path",
     errno.EMFILE: "too many open files: raise the limit (ulimit -n) or use fewer workers",
+    errno.EFBIG: "the file is larger than this system allows (ulimit -f): raise the limit or choose another disk",
+    errno.ELOOP: "a symbolic link on that path loops: fix or remove the link",
 }
 
 

@@ -156,6 +156,9 @@ def output_folder(name: str, path: str | os.PathLike) -> None:
         raise PathError(f"{flag(name)} {path} is a file, not a folder; choose another {flag(name)}")
     existing = path
     while not existing.exists():
+        if existing.is_symlink():  # exists() is False through a dangling or looping link
+            raise PathError(f"{flag(name)} {path}: {existing} is a symbolic link that leads nowhere (dangling, or a "
+                            "loop); fix or remove the link, or choose another " + flag(name))
         if existing.parent == existing:
             break
         existing = existing.parent
@@ -177,6 +180,14 @@ def input_path(name: str, path: str | os.PathLike, kind: str = "any", hint: str 
         raise PathError(f"{flag(name)} {path} is a folder, not a file{tail}")
 
 
+def holds_policy_checkpoint(path: str | os.PathLike) -> bool:
+    """Whether folder `path` holds a policy checkpoint (`narrated train-policy`: its config.json names an
+    ``obs_mode``), read without loading it: reward-checkpoint options refuse one before any work."""
+    record = Path(path) / "config.json"
+    return "://" not in str(path) and record.is_file() and '"obs_mode"' in record.read_text(encoding="utf-8",
+                                                                                            errors="replace")
+
+
 # ---------------------------------------------------------------------------------------------- rules
 
 #: The CLI and the configs check every field of these names (`check_fields`), whatever the command:
@@ -189,17 +200,20 @@ FIELD_RULES: dict[str, tuple[str, Any]] = {
         "finetune_epochs", "batch_size", "rgb_batch_size", "k", "min_demos", "max_demos", "test_episodes",
         "eval_episodes", "curve_episodes", "train_freq", "gradient_steps", "rgb_gradient_steps",
         "target_update_interval", "exploration_every", "synthesis_samples", "embed_dim", "hidden",
-        "buffer_size", "episodes")},
+        "buffer_size", "episodes", "relations_timesteps", "stride", "detect_stride")},
     **{name: ("min", 0) for name in (
         "seed", "eval_every", "curve_every", "checkpoint_every", "learning_starts", "narrated_negatives",
-        "later_negatives", "ablation_seeds", "sweep_seeds")},
+        "later_negatives", "ablation_seeds", "sweep_seeds", "reference_negatives", "any_negatives",
+        "mined_negatives")},
     "images": ("min", 2),
     "per_relation": ("min", 2),
     **{name: ("pos", None) for name in ("fps", "learning_rate", "lr", "margin", "pause")},
     **{name: ("unit", None) for name in (
-        "bias", "exploration_initial", "exploration_decay", "exploration_final", "beside_spread")},
+        "bias", "exploration_initial", "exploration_decay", "exploration_final", "beside_spread", "shift",
+        "min_probability", "detector_threshold")},
     "gamma": ("gamma", None),
     "shaping_scale": ("nonneg", None),
+    "score_bce": ("nonneg", None),
     "image_size": ("range", (16, 1024)),
     "augment_shift": ("range", (0, 16)),
     "rgb_augment_shift": ("range", (0, 16)),
@@ -217,7 +231,8 @@ FIELD_RULES: dict[str, tuple[str, Any]] = {
 #: Upper limits of counts, so that a typo cannot ask for days of work or all the memory.
 COUNT_LIMITS = {"videos": 10_000, "workers": 64, "n_envs": 64, "images": 1_000_000, "timesteps": 100_000_000,
                 "rgb_timesteps": 100_000_000, "min_demos": 100, "max_demos": 100, "buffer_size": 10_000_000,
-                "batch_size": 65_536, "rgb_batch_size": 65_536, "episodes": 1_000_000}
+                "batch_size": 65_536, "rgb_batch_size": 65_536, "episodes": 1_000_000, "embed_dim": 4096,
+                "hidden": 4096, "relations_timesteps": 100_000_000}
 
 
 def check_fields(config: Any) -> None:

@@ -22,6 +22,15 @@ def check_out(out: Path, overwrite: bool, error: type[Exception] = PathError) ->
         raise error(f"{out}: exists and is not a folder; choose another --out")
     if out.is_dir() and any(out.iterdir()) and not overwrite:
         raise error(f"{out}: already holds files; choose another --out or pass --overwrite")
+    if overwrite and out.is_dir() and any(out.iterdir()) and not _replaceable(out):
+        raise error(f"{out}: holds files that are not a dataset (no meta/info.json or Minari metadata), and "
+                    "--overwrite only replaces a dataset; choose another --out or empty it yourself")
+
+
+def _replaceable(out: Path) -> bool:
+    """Whether `out` is an output `--overwrite` may replace: a dataset (``meta/info.json``: narrated, LeRobot) or a
+    Minari datasets folder (``<namespace>/namespace_metadata.json``)."""
+    return (out / "meta" / "info.json").is_file() or any(out.glob("*/namespace_metadata.json"))
 
 
 def move_into_place(staging: Path, out: Path, overwrite: bool, error: type[Exception] = PathError) -> None:

@@ -194,8 +194,13 @@ def test_existing_output_needs_overwrite(tmp_path, video, transcript):
     with pytest.raises(DatasetError, match="--overwrite"):
         ingest(config(video, out, transcript=transcript))
     assert (out / "keep.txt").read_text() == "mine"
-    ingest(config(video, out, transcript=transcript, overwrite=True))
-    assert not (out / "keep.txt").exists() and NVDDataset(out).video_ids == ["kitchen_demo"]
+    with pytest.raises(DatasetError, match="--overwrite only replaces a dataset"):  # as generate: not any folder
+        ingest(config(video, out, transcript=transcript, overwrite=True))
+    assert (out / "keep.txt").read_text() == "mine"
+    (out / "keep.txt").unlink()
+    ingest(config(video, out, transcript=transcript))
+    ingest(config(video, out, transcript=transcript, overwrite=True))  # a dataset is replaced
+    assert NVDDataset(out).video_ids == ["kitchen_demo"]
     assert leftovers(tmp_path) == []
 
 

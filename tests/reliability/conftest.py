@@ -49,6 +49,7 @@ def tiny_dataset(tiny_dataset_factory):
 @pytest.fixture
 def paths(tmp_path, tiny_dataset) -> dict[str, str]:
     """The names the cases' command lines use: a dataset copy, a plain file, the shipped reward checkpoint..."""
+    from narrated.policy.instruct import DEFAULT_POLICY
     from narrated.reward.detector import DEFAULT_CHECKPOINT
 
     copy = tmp_path / "copy"
@@ -61,4 +62,4 @@ def paths(tmp_path, tiny_dataset) -> dict[str, str]:
     transcript.write_text("WEBVTT\n\n1\n00:00:00.000 --> 00:00:01.000\nput the duck in the box\n")
     return {"copy": str(copy), "data": str(tiny_dataset), "file": str(a_file), "reward": str(DEFAULT_CHECKPOINT),
             "video": str(video), "vtt": str(transcript), "missing": str(tmp_path / "work" / "missing"),
-            "vid": video.stem}
+            "vid": video.stem, "policy": str(DEFAULT_POLICY)}

@@ -100,6 +100,12 @@ def detector():
 SENTENCE = "the duck is in the red box"
 
 
+def _detections():
+    from narrated.detect.base import Detection
+
+    return [Detection("white duck", (10, 10, 14, 14)), Detection("red box", (8, 8, 20, 20))]
+
+
 @pytest.mark.parametrize(("call", "error", "message"), [
     (lambda d: d.score("view.png", SENTENCE), TypeError, "not the path 'view.png'"),
     (lambda d: d.score(Path("view.png"), SENTENCE), TypeError, "not the path"),
@@ -112,8 +118,14 @@ SENTENCE = "the duck is in the red box"
     (lambda d: d.score_boxes(SENTENCE, (5, 5, 1, 1), (2, 2, 9, 9), (64, 64)), ValueError, "zero or negative area"),
     (lambda d: d.score_boxes(SENTENCE, (1, 1, 500, 5), (2, 2, 9, 9), (64, 64)), ValueError, "outside the 64.0x64.0"),
     (lambda d: d.score_boxes("", (1, 1, 5, 5), (2, 2, 9, 9), (64, 64)), ValueError, "cannot parse"),
+    (lambda d: d.score_boxes(None, (1, 1, 5, 5), (2, 2, 9, 9), (64, 64)), TypeError, "sentence must be a str"),
+    (lambda d: d.threshold(7), TypeError, "sentence must be a str or a narrated.Goal, not int"),
+    (lambda d: d.relation_embedding([SENTENCE]), TypeError, "sentence must be a str or a narrated.Goal, not list"),
+    (lambda d: d.score(_detections(), SENTENCE), TypeError, "has no image: give image_size="),
+    (lambda d: d.reward(_detections(), SENTENCE, image_size="64"), ValueError, "got the string '64'"),
 ], ids=["path-str", "path-obj", "list-of-ints", "sentence-int", "size-inf", "size-zero", "size-text", "box-nan",
-        "box-reversed", "box-outside", "sentence-empty"])
+        "box-reversed", "box-outside", "sentence-empty", "sentence-none", "threshold-int", "embedding-list",
+        "list-view-no-size", "size-string"])
 def test_reward_detector_checks_its_arguments(detector, call, error, message):
     from narrated.errors import NarratedError
 
@@ -135,6 +147,23 @@ def test_env_refuses_invalid_actions(action):
             env.step(action)
     finally:
         env.close()
+
+
+@pytest.mark.parametrize("weights", [(math.nan, 1, 1, 1, 1, 1), (math.inf, 1, 1, 1, 1, 1)], ids=["nan", "inf"])
+def test_env_refuses_non_finite_relation_weights(weights):
+    import gymnasium as gym
+
+    import narrated.policy.envs  # noqa: F401  (registers the envs)
+
+    with pytest.raises(ValueError, match="finite non-negative numbers"):
+        gym.make("narrated/PlaceRelation-v0", relation_weights=weights)
+
+
+def test_env_refuses_no_synthesis_samples():
+    from narrated.policy.envs.place import PlaceObjectEnv
+
+    with pytest.raises(ValueError, match="synthesis_samples must be an integer >= 1"):
+        PlaceObjectEnv(synthesis_samples=0)
 
 
 def test_word_times_are_checked():
@@ -167,6 +196,98 @@ def test_a_reward_checkpoint_is_not_a_policy(tmp_path):
     (tmp_path / "config.json").write_text("{not json")
     with pytest.raises(PolicyCheckpointError, match="not valid JSON"):
         load_policy(tmp_path)
+
+
+def test_a_reward_checkpoint_loader_names_what_it_was_given(tmp_path):
+    from narrated.policy.instruct import DEFAULT_POLICY
+    from narrated.reward.checkpoint import CheckpointError, load_checkpoint
+    from narrated.reward.detector import DEFAULT_CHECKPOINT
+
+    with pytest.raises(CheckpointError, match="is a policy checkpoint .*not a reward checkpoint"):
+        load_checkpoint(DEFAULT_POLICY)
+    (tmp_path / "config.json").write_text("null")
+    with pytest.raises(CheckpointError, match="holds null, not a JSON object"):
+        load_checkpoint(tmp_path)
+    lie = tmp_path / "lie"
+    shutil.copytree(DEFAULT_CHECKPOINT, lie)
+    config = json.loads((lie / "config.json").read_text())
+    config["model"]["embed_dim"] += 8  # the record no longer fits the weights
+    (lie / "config.json").write_text(json.dumps(config))
+    with pytest.raises(CheckpointError, match="do not fit the model in config.json") as error:
+        load_checkpoint(lie)
+    assert "\n" not in str(error.value)
+
+
+def test_a_damaged_trainer_state_is_refused_with_what_to_do(tmp_path):
+    import torch
+
+    from narrated.reward.checkpoint import CheckpointError
+    from narrated.reward.train import load_trainer_state
+
+    (tmp_path / "trainer.json").write_text("[]")
+    optimizer = torch.optim.Adam([torch.nn.Parameter(torch.zeros(2))])
+    with pytest.raises(CheckpointError, match="delete trainer.json to train from the start"):
+        load_trainer_state(tmp_path, optimizer)
+
+
+def test_a_failed_checkpoint_save_leaves_no_staging_folder(tmp_path, monkeypatch):
+    import narrated.reward.checkpoint as checkpoint
+    from narrated.reward.detector import RewardDetector
+
+    detector = RewardDetector.load()
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(checkpoint, "write_json", full)
+    with pytest.raises(OSError):
+        checkpoint.save_checkpoint(tmp_path / "ck", detector.model, detector.vocab)
+    assert list((tmp_path / "ck").iterdir()) == []
+
+
+@pytest.mark.parametrize(("error", "message"), [
+    (OSError(errno.EFBIG, os.strerror(errno.EFBIG), "ft/model.safetensors"), "the file is larger than this system"),
+    (type("SafetensorError", (Exception,), {})("Error while serializing: I/O error: File too large (os error 27)"),
+     "File too large while writing a checkpoint; the file is larger than this system allows"),
+    (RuntimeError("[enforce fail at alloc_cpu.cpp:127] DefaultCPUAllocator: can't allocate memory: you tried"),
+     "out of memory"),
+], ids=["efbig", "safetensors-efbig", "torch-alloc"])
+def test_machine_limits_are_described_in_one_line(error, message):
+    from narrated.cli import describe
+
+    code, line = describe(error)
+    assert code == 1 and message in line and "\n" not in line
+
+
+@pytest.mark.parametrize("command", ["ingest", "export"])
+def test_overwrite_replaces_a_dataset_but_not_any_folder(command, cli, paths, tmp_path):
+    mine = tmp_path / "work" / "mine"
+    mine.mkdir()
+    (mine / "thesis.tex").write_text("precious")
+    argv = {"ingest": ["ingest", paths["video"], "--transcript", paths["vtt"]],
+            "export": ["export", "--data", paths["data"]]}[command]
+    outcome = cli([*argv, "--out", str(mine), "--overwrite"])
+    assert_one_line_error(outcome, command, 2, "--overwrite only replaces a dataset")
+    assert (mine / "thesis.tex").read_text() == "precious" and outcome.changed == set()
+
+
+@pytest.mark.parametrize(("argv", "command"), [
+    (["generate", "--out", "loop/ds", "--videos", "1"], "generate"),
+    (["train-policy", "--output", "gone", "--timesteps", "8"], "train-policy"),
+], ids=["generate-loop", "train-policy-dangling"])
+def test_an_output_through_a_broken_link_is_refused_before_work(argv, command, cli, tmp_path):
+    os.symlink("loop", tmp_path / "work" / "loop")
+    os.symlink(tmp_path / "nowhere", tmp_path / "work" / "gone")
+    outcome = cli(argv)
+    assert_one_line_error(outcome, command, 2, "is a symbolic link that leads nowhere")
+    assert outcome.changed == set()
+
+
+def test_record_writes_into_a_relative_out(cli, tmp_path):
+    outcome = cli(["record", "--out", "rec", "--random", "--episodes", "1"])
+    assert outcome.code == 0, outcome.err
+    assert (tmp_path / "work" / "rec" / "narrated" / "namespace_metadata.json").is_file()
+    assert_nothing_half_written(tmp_path)
 
 
 def test_resume_uses_the_last_complete_checkpoint_and_drops_partial_ones(tmp_path):

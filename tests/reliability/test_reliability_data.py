@@ -165,6 +165,8 @@ CASES = [
     Case("info-null", FT, 2, "info.json holds null", lambda r: (r / "meta" / "info.json").write_text("null")),
     Case("episodes-empty", FT, 2, "episodes.jsonl lists no videos",
          lambda r: (r / "meta" / "episodes.jsonl").write_text("\n")),
+    Case("info-of-lerobot", FT, 2, "is a LeRobot dataset, not a narrated one; give it to `narrated ingest",
+         lambda r: _info(r, format_version=..., codebase_version="v3.0")),
     Case("frames-video-id-not-string", FT, 2, "video_id is int64, not string", _column("video_id", _ints)),
     Case("frames-boxes-not-structs", FT, 2, "boxes is string, not a list of", _column("boxes", _strings)),
     Case("frames-box-nan", FT, 2, "has a box with a NaN or infinite coordinate",

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from narrated.config.choices import ExecutorKind, ObsMode, RewardKind, Task
+from narrated.errors import ConfigError
 
 #: Relation sampling weights of Table 2b's six-relation runs and the shipped policy (in, on, behind, in front of,
 #: left of, right of): the two precise tasks twice as often as each directional one (docs/policy.md says why).
@@ -83,3 +84,12 @@ class Config:
 
         check_fields(self)
         check_executor(self.executor, self.ray_address, self.gpus_per_run)
+        from narrated.config.train_policy import check_run_seeds
+        from narrated.errors import holds_policy_checkpoint, input_path
+
+        check_run_seeds("seeds", self.seeds)
+        if self.detector is not None and "://" not in str(self.detector):
+            input_path("detector", self.detector, "dir", "give a reward checkpoint folder (`narrated finetune`)")
+            if holds_policy_checkpoint(self.detector):
+                raise ConfigError(f"--detector {self.detector} is a policy checkpoint, not a reward checkpoint; "
+                                  "give a folder written by `narrated pretrain` or `narrated finetune`")

@@ -32,3 +32,12 @@ class Config:
     """Frames per detector forward pass."""
     device: str = "cpu"
     """Torch device of the detector ("cuda" on a GPU machine)."""
+
+    def validate(self) -> None:
+        """Checks the CLI runs before work starts (a bad --device would fail only once the weights load)."""
+        import re
+
+        from narrated.errors import ConfigError
+
+        if not re.fullmatch(r"cpu|mps|cuda(:\d+)?", self.device):
+            raise ConfigError(f"--device {self.device!r} is not a torch device; use cpu, cuda, cuda:N or mps")

@@ -76,6 +76,7 @@ class Config(CheckedNested):
 
     def check_paths(self) -> None:
         """Raise `narrated.errors.PathError` if random negatives have no static set to draw from."""
+        super().check_paths()
         if self.negatives == "random":
             self.static_path()
 

@@ -65,3 +65,11 @@ class Config:
     not used for training)."""
     detect_stride: int = DEFAULT_STRIDE
     """With --detector: besides each demonstration's first/last --k frames, detect every this-many-th frame."""
+
+    def validate(self) -> None:
+        """Cross-field checks (the CLI calls this before work starts)."""
+        from narrated.errors import ConfigError
+
+        if any(not name.strip() for name in self.objects):
+            raise ConfigError(f"--objects has an empty name ({', '.join(map(repr, self.objects))}); give object "
+                              "names such as --objects cup bowl")

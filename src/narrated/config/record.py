@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
 from narrated.config.choices import ObsMode, RewardKind, Split
 from narrated.errors import ConfigError
+
+#: A Minari dataset id: ``[namespace/]name-vN``, each part a plain name.
+_DATASET_ID = re.compile(r"^([A-Za-z0-9_][A-Za-z0-9_.-]*/)?[A-Za-z0-9_][A-Za-z0-9_.-]*-v\d+$")
 
 
 @dataclass(frozen=True)
@@ -41,3 +45,9 @@ class Config:
         """Cross-field checks (the CLI calls this before work starts)."""
         if (self.policy is None) == (not self.random):
             raise ConfigError("give either --policy PATH or --random (exactly one of them)")
+        if self.env_id is not None and not self.env_id.startswith("narrated/"):
+            raise ConfigError(f"--env-id {self.env_id!r} is not a narrated env; record rolls out the narrated/ envs "
+                              "(narrated/PlaceObject-v0, narrated/PlaceRelation-v0)")
+        if self.dataset_id is not None and (not _DATASET_ID.match(self.dataset_id) or ".." in self.dataset_id):
+            raise ConfigError(f"--dataset-id {self.dataset_id!r} is not a Minari dataset id; write it as "
+                              "namespace/name-vN (letters, digits, '_', '.', '-'), e.g. narrated/place-random-v0")

@@ -10,7 +10,7 @@ from typing import Annotated, Any
 
 import tyro
 
-from narrated.errors import check_fields, validate_on_init
+from narrated.errors import PathError, check_fields, holds_policy_checkpoint, validate_on_init
 
 
 @dataclass(frozen=True)
@@ -61,6 +61,13 @@ class CheckedNested:
     def validate(self) -> None:
         """Raise `narrated.errors.ConfigError` for a setting out of range or inconsistent with another."""
         check_nested(self)
+
+    def check_paths(self) -> None:
+        """Refuse an --out holding a checkpoint of another kind (a policy's), which saving would overwrite."""
+        out = getattr(self, "out", None)
+        if out is not None and holds_policy_checkpoint(out):
+            raise PathError(f"--out {out} holds a policy checkpoint (`narrated train-policy`), which this would "
+                            "overwrite; choose another --out")
 
 
 def check_nested(config: Any) -> None:

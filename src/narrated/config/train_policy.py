@@ -9,6 +9,18 @@ from narrated.config.choices import Device, GoalEncoding, ObsMode, RewardKind, T
 from narrated.errors import ConfigError, at_least, between, check_fields, positive, validate_on_init
 
 
+def check_run_seeds(name: str, seeds, n_envs: int = 1) -> None:
+    """Refuse policy-run seeds whose training episodes (`narrated.seeds.train_env_seed`) would reach the
+    validation and test episodes (and SB3's 2**32 seed limit)."""
+    from narrated.seeds import TRAIN_ENV_SEED_STRIDE, VALIDATION_SEED_START
+
+    limit = (VALIDATION_SEED_START - max(n_envs, 1)) // TRAIN_ENV_SEED_STRIDE
+    for seed in seeds:
+        if isinstance(seed, int) and seed > limit:
+            raise ConfigError(f"--{name.replace('_', '-')} must be at most {limit}, got {seed}: the training episodes "
+                              "of a larger seed would reach the validation and test episodes")
+
+
 @dataclass(frozen=True)
 class Config:
     """Train an instructable pick-and-place policy with DQN."""
@@ -113,6 +125,11 @@ class Config:
         if self.buffer_size is not None and self.buffer_size < self.batch_size:
             raise ConfigError(f"--buffer-size ({self.buffer_size}) must hold at least one batch "
                               f"(--batch-size {self.batch_size})")
+        if self.exploration_final > self.exploration_initial:
+            raise ConfigError(f"--exploration-final ({self.exploration_final}) is above --exploration-initial "
+                              f"({self.exploration_initial}); exploration decays from the initial rate to the "
+                              "final one")
+        check_run_seeds("seed", (self.seed,), self.n_envs)
 
     def run_name(self) -> str:
         task = "" if self.task == "in" else ("relations-" if self.goal_encoding == "onehot" else "relations-emb-")

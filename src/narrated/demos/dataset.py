@@ -44,6 +44,9 @@ class NVDDataset:
             raise DatasetError(f"{info_path} holds {json.dumps(self.info)[:40]}, not a JSON object; "
                                "regenerate the dataset")
         version = self.info.get("format_version")
+        if version is None and "codebase_version" in self.info:
+            raise DatasetError(f"{self.root} is a LeRobot dataset, not a narrated one; give it to `narrated ingest "
+                               f"{self.root} --out DIR` first (or pass the dataset it was exported from)")
         if version not in READABLE_VERSIONS:
             raise DatasetError(
                 f"{self.root} has dataset format version {version!r}, but this narrated reads versions "

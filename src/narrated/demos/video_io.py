@@ -50,7 +50,19 @@ def write_video(path: str | os.PathLike, frames, fps: float, audio_path: str | o
             writer.close()
         except (OSError, RuntimeError) as error:
             _encoder_failed(path, tmp, error)
+        _check_size_limit(path, tmp)
         verify_video(tmp, sent, size, name=path)
+
+
+def _check_size_limit(path: str | os.PathLike, tmp: Path) -> None:
+    """Raise EFBIG if ffmpeg's output reached the process's file size limit (``ulimit -f``: ffmpeg is killed
+    there, and what it leaves would only be reported as undecodable)."""
+    import errno
+    import resource
+
+    limit = resource.getrlimit(resource.RLIMIT_FSIZE)[0]
+    if limit != resource.RLIM_INFINITY and tmp.exists() and tmp.stat().st_size >= limit:
+        raise OSError(errno.EFBIG, os.strerror(errno.EFBIG), str(path))
 
 
 def _encoder_failed(path: str | os.PathLike, tmp: Path, error: BaseException) -> None:
@@ -60,6 +72,7 @@ def _encoder_failed(path: str | os.PathLike, tmp: Path, error: BaseException) ->
 
     if shutil.disk_usage(tmp.parent).free < 16 * 2**20:
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path)) from error
+    _check_size_limit(path, tmp)
     detail = str(error).strip().splitlines()[-1] if str(error).strip() else type(error).__name__
     raise VideoError(f"{path}: ffmpeg could not encode the video ({detail}); check that the folder is writable "
                      "and the frames are (H, W, 3) uint8 with even H and W") from error

@@ -178,7 +178,7 @@ def _checked(policy, config: Config):
 def _datasets_path(path: Path):
     """Point MINARI_DATASETS_PATH at `path` within the block (Minari reads it when it writes)."""
     before = os.environ.get("MINARI_DATASETS_PATH")
-    os.environ["MINARI_DATASETS_PATH"] = str(path)
+    os.environ["MINARI_DATASETS_PATH"] = str(Path(path).resolve())  # Minari joins a relative one twice
     try:
         yield
     finally:

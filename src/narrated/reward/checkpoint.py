@@ -55,21 +55,25 @@ def save_checkpoint(folder: str | Path, model, vocab, record: dict[str, Any] | N
     recover(folder)
     staging = folder / PENDING
     staging.mkdir()
-    state = {name: tensor.detach().cpu().contiguous() for name, tensor in model.state_dict().items()}
-    save_file(state, str(staging / "model.safetensors"), metadata={"format": "narrated-relation-module"})
-    write_json(staging / "vocab.json", vocab.to_json())
-    write_json(
-        staging / "config.json",
-        {
-            "format_version": CHECKPOINT_FORMAT,
-            "narrated_version": narrated.__version__,
-            "model": model.config.to_dict(),
-            "training": record or {},
-            "sha256": {name: _sha256(staging / name) for name in FILES},
-        },
-    )
-    if extra is not None:
-        extra(staging)
+    try:
+        state = {name: tensor.detach().cpu().contiguous() for name, tensor in model.state_dict().items()}
+        save_file(state, str(staging / "model.safetensors"), metadata={"format": "narrated-relation-module"})
+        write_json(staging / "vocab.json", vocab.to_json())
+        write_json(
+            staging / "config.json",
+            {
+                "format_version": CHECKPOINT_FORMAT,
+                "narrated_version": narrated.__version__,
+                "model": model.config.to_dict(),
+                "training": record or {},
+                "sha256": {name: _sha256(staging / name) for name in FILES},
+            },
+        )
+        if extra is not None:
+            extra(staging)
+    except BaseException:  # a failed write (full disk, Ctrl-C): drop the incomplete staging, as recover() would
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
     os.replace(staging, folder / COMMIT)  # the new checkpoint is decided here
     recover(folder)
     return folder
@@ -113,6 +117,12 @@ def read_config(folder: str | Path) -> dict[str, Any]:
         config = json.loads(path.read_text(encoding="utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as error:
         raise CheckpointError(f"{path} is not valid JSON ({error}); re-train or re-copy the checkpoint") from error
+    if not isinstance(config, dict):
+        raise CheckpointError(f"{path} holds {json.dumps(config)[:40]}, not a JSON object; re-train or re-copy "
+                              "the checkpoint")
+    if "obs_mode" in config:
+        raise CheckpointError(f"{folder} is a policy checkpoint (`narrated train-policy`), not a reward checkpoint; "
+                              "give a folder written by `narrated pretrain` or `narrated finetune`")
     version = config.get("format_version")
     if version != CHECKPOINT_FORMAT:
         raise CheckpointError(
@@ -161,5 +171,7 @@ def load_checkpoint(folder: str | Path):
     try:
         model.load_state_dict(state)
     except RuntimeError as error:
-        raise CheckpointError(f"{folder}: the weights do not fit the model in config.json ({error})") from error
+        detail = " ".join(str(error).split())
+        raise CheckpointError(f"{folder}: the weights do not fit the model in config.json ({detail}); re-train or "
+                              "re-copy the checkpoint") from error
     return model.eval(), vocab, config

@@ -98,6 +98,7 @@ class RewardDetector:
         """
         if isinstance(sentence, Goal):
             return sentence
+        _check_sentence(sentence)
         return _parse_cached(sentence, self.parser)
 
     def _text(self, sentence: str | Goal) -> str:
@@ -122,7 +123,9 @@ class RewardDetector:
 
         No parse is needed: the BiLSTM reads the words as they are (policies conditioned on it use this).
         """
-        text = sentence.sentence() if isinstance(sentence, Goal) else str(sentence)
+        if not isinstance(sentence, Goal):
+            _check_sentence(sentence)
+        text = sentence.sentence() if isinstance(sentence, Goal) else sentence
         return self._embedding(text)[0].numpy().astype(np.float32)
 
     def attention(self, sentence: str | Goal) -> list[tuple[str, float]]:
@@ -208,6 +211,8 @@ class RewardDetector:
             sentence: the goal sentence.
             image_size: (width, height); read from ``view.rgb`` (or the image) when omitted.
         """
+        if image_size is None and isinstance(view, Sequence) and not isinstance(view, str | bytes):
+            raise TypeError("a list view of Detection objects has no image: give image_size=(width, height)")
         subject, obj = self.locate(view, sentence)
         rgb = getattr(view, "rgb", view)
         size = image_size or (rgb.shape[1], rgb.shape[0])
@@ -234,6 +239,11 @@ class RewardDetector:
             scores = self.model.score_embedded(relation, features[:, :half], features[:, half:])
             thresholds = self.model.threshold(relation)
         return scores.numpy().astype(np.float64), thresholds.numpy().astype(np.float64)
+
+
+def _check_sentence(sentence: Any) -> None:
+    if not isinstance(sentence, str):
+        raise TypeError(f"sentence must be a str or a narrated.Goal, not {type(sentence).__name__} ({sentence!r:.60})")
 
 
 def _check_view(view: Any, sentence: Any) -> None:

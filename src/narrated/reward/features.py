@@ -53,6 +53,8 @@ def check_boxes(boxes, image_size: tuple[int, int], clip: bool = False) -> np.nd
 
 
 def _image_size(image_size) -> tuple[float, float]:
+    if isinstance(image_size, str | bytes):  # "64" would unpack to (6, 4)
+        raise BoxError(f"image_size must be (width, height) numbers, got the string {image_size!r}")
     try:
         width, height = (float(v) for v in image_size)
     except (TypeError, ValueError) as error:

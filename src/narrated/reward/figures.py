@@ -165,8 +165,8 @@ def draw_all(pretrained: Path, finetuned: Path, out: Path, cache: Path = Path("d
     of `data` when given, e.g. an ingested one, else on a generated test video)."""
     from narrated.reward.detector import RewardDetector
 
-    Path(out).mkdir(parents=True, exist_ok=True)
     detectors = {"Pretrained": RewardDetector.load(pretrained), "HardNeg": RewardDetector.load(finetuned)}
+    Path(out).mkdir(parents=True, exist_ok=True)  # after the checkpoints load: a refused one leaves nothing
     return [
         draw_retrieval(detectors, out),
         draw_attention(detectors, out),

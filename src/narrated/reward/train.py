@@ -202,16 +202,24 @@ def save_trainer_state(folder: Path, epoch: int, optimizer, history: list[dict],
 
 def load_trainer_state(folder: Path, optimizer) -> tuple[int, list[dict], np.random.Generator]:
     """Restore what `save_trainer_state` wrote; returns (epoch done, history, numpy generator)."""
+    from safetensors import SafetensorError
     from safetensors.torch import load_file
 
-    record = json.loads((folder / "trainer.json").read_text(encoding="utf-8"))
-    tensors = load_file(str(folder / "trainer.safetensors"))
-    torch.set_rng_state(tensors.pop("torch_rng"))
-    state: dict[int, dict[str, Any]] = {}
-    for name, value in [*tensors.items(), *record["scalars"].items()]:
-        param_id, key = name.split(".", 1)
-        state.setdefault(int(param_id), {})[key] = value
-    optimizer.load_state_dict({"state": state, "param_groups": record["param_groups"]})
-    rng = np.random.default_rng()
-    rng.bit_generator.state = record["numpy_rng"]
-    return int(record["epoch"]), list(record["history"]), rng
+    from narrated.reward.checkpoint import CheckpointError
+
+    try:
+        record = json.loads((folder / "trainer.json").read_text(encoding="utf-8"))
+        tensors = load_file(str(folder / "trainer.safetensors"))
+        torch.set_rng_state(tensors.pop("torch_rng"))
+        state: dict[int, dict[str, Any]] = {}
+        for name, value in [*tensors.items(), *record["scalars"].items()]:
+            param_id, key = name.split(".", 1)
+            state.setdefault(int(param_id), {})[key] = value
+        optimizer.load_state_dict({"state": state, "param_groups": record["param_groups"]})
+        rng = np.random.default_rng()
+        rng.bit_generator.state = record["numpy_rng"]
+        return int(record["epoch"]), list(record["history"]), rng
+    except (ValueError, TypeError, KeyError, AttributeError, RuntimeError, SafetensorError, FileNotFoundError) as error:
+        detail = " ".join(f"{type(error).__name__}: {error}".split())[:200]
+        raise CheckpointError(f"{folder}: the trainer state (trainer.json, trainer.safetensors) cannot be resumed "
+                              f"({detail}); delete trainer.json to train from the start") from error

@@ -23,6 +23,7 @@ choice.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import gymnasium as gym
@@ -148,6 +149,8 @@ class PlaceObjectEnv(gym.Env):
         self.action_space = spaces.Discrete(len(ACTIONS))
         if split not in SUBJECTS:
             raise ValueError(f"split must be 'seen' or 'unseen', got {split!r}")
+        if isinstance(synthesis_samples, bool) or not isinstance(synthesis_samples, int) or synthesis_samples < 1:
+            raise ValueError(f"synthesis_samples must be an integer >= 1, got {synthesis_samples!r}")
         if box_source not in BOX_SOURCES:
             raise ValueError(f"box_source must be one of {BOX_SOURCES}, got {box_source!r}")
         if task is not None and task.relation not in (self.relations or ("in",)):
@@ -395,6 +398,8 @@ def _check_relations(relations, weights) -> tuple[str, ...] | None:
     unknown = [r for r in relations if r not in RELATIONS]
     if not relations or unknown:
         raise ValueError(f"relations must be a non-empty subset of {', '.join(RELATIONS)}; got {relations!r}")
-    if weights is not None and (len(weights) != len(relations) or min(weights) < 0 or sum(weights) <= 0):
-        raise ValueError(f"relation_weights must be {len(relations)} non-negative numbers, not all 0; got {weights!r}")
+    if weights is not None and (len(weights) != len(relations) or not all(math.isfinite(w) for w in weights)
+                                or min(weights) < 0 or sum(weights) <= 0):
+        raise ValueError(f"relation_weights must be {len(relations)} finite non-negative numbers, not all 0; "
+                         f"got {weights!r}")
     return relations

@@ -71,8 +71,8 @@ def weights_problem(weights, count: int = len(RELATIONS)) -> str | None:
     """What is wrong with relation sampling weights (None: nothing): `count` non-negative numbers, not all 0."""
     if weights is None:
         return None
-    if len(weights) != count or min(weights) < 0 or sum(weights) <= 0:
-        return f"relation weights must be {count} non-negative numbers, not all 0; got {tuple(weights)!r}"
+    if len(weights) != count or not np.isfinite(weights).all() or min(weights) < 0 or sum(weights) <= 0:
+        return f"relation weights must be {count} finite non-negative numbers, not all 0; got {tuple(weights)!r}"
     return None
 
 
