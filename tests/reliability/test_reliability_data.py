@@ -173,7 +173,8 @@ CASES = [
          _boxes(lambda b: {**b, "x1": float("nan")})),
     Case("frames-box-inf", FT, 2, "has a box with a NaN or infinite coordinate",
          _boxes(lambda b: {**b, "y2": float("inf")})),
-    Case("frames-box-reversed", FT, 2, "frame 0 has a box with no area", _boxes(lambda b: {**b, "x1": b["x2"] + 3})),
+    Case("frames-box-reversed", FT, 2, "frame 0 has a box with reversed corners",
+         _boxes(lambda b: {**b, "x1": b["x2"] + 3})),
     Case("no-segments", FT, 2, "no usable demonstration segments",
          _edit_vtt(lambda t: "WEBVTT\n\n1\n00:00:00.000 --> 00:00:07.000\nhello there everyone\n")),
 ]

@@ -221,7 +221,8 @@ def _check_frame_columns(table, path: Path) -> None:
 
 
 def _check_boxes(rows, path: Path, video_id: str) -> None:
-    """Refuse boxes of one video's rows with a NaN or infinite coordinate, or no area (x2 <= x1, y2 <= y1)."""
+    """Refuse boxes of one video's rows with a NaN or infinite coordinate, or reversed (x2 < x1 or y2 < y1; a
+    detector's box clipped to the image may have no area, and is refused only if a segment trains on it)."""
     import numpy as np
     import pyarrow.compute as pc
 
@@ -231,13 +232,13 @@ def _check_boxes(rows, path: Path, video_id: str) -> None:
     x1, y1, x2, y2 = (np.asarray(pc.struct_field(boxes, f).to_numpy(zero_copy_only=False), dtype=np.float64)
                       for f in ("x1", "y1", "x2", "y2"))
     finite = np.isfinite(x1) & np.isfinite(y1) & np.isfinite(x2) & np.isfinite(y2)
-    bad = ~finite | (x2 <= x1) | (y2 <= y1)
+    bad = ~finite | (x2 < x1) | (y2 < y1)
     if bad.any():
         index = int(np.argmax(bad))
         owner = np.repeat(np.asarray(rows["frame_index"].to_pylist()), pc.list_value_length(rows["boxes"])
                           .fill_null(0).to_numpy(zero_copy_only=False))
         box = (x1[index], y1[index], x2[index], y2[index])
-        what = "a NaN or infinite coordinate" if not finite[index] else "no area (need x2 > x1 and y2 > y1)"
+        what = "a NaN or infinite coordinate" if not finite[index] else "reversed corners (need x2 >= x1, y2 >= y1)"
         raise DatasetError(f"{path}: {video_id} frame {owner[index]} has a box with {what} "
                            f"({', '.join(f'{v:g}' for v in box)}), {int(bad.sum())} such box(es) in all; "
                            "regenerate or re-ingest the video")
