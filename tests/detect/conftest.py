@@ -1,5 +1,6 @@
-"""Fixtures for the open-vocabulary detector: a tiny random-weight OWLv2 saved to a folder, loaded by the
-real loading path (`narrated.detect.owl.load_owlv2`), since the Hugging Face hub is not reachable in tests."""
+"""Fixtures for the open-vocabulary detectors: a tiny random-weight OWLv2 and Grounding DINO saved to folders,
+loaded by the real loading path (`narrated.detect.open_vocab.load_pretrained`), since the Hugging Face hub is
+not reachable in tests."""
 
 from __future__ import annotations
 
@@ -36,9 +37,12 @@ def build_tiny_owlv2(folder: Path, seed: int = 0) -> Path:
         model.box_head.dense2.bias.zero_()
         model.class_head.logit_scale.weight.mul_(0.1)  # scores stay well inside (0, 1), never saturate at 1
         model.class_head.logit_scale.bias.zero_()
+    return _save(folder, model, Owlv2Processor(image_processor=Owlv2ImageProcessorPil(size={"height": 32, "width": 32}),
+                                               tokenizer=tokenizer))
+
+
+def _save(folder: Path, model, processor) -> Path:
     model.save_pretrained(folder)
-    processor = Owlv2Processor(image_processor=Owlv2ImageProcessorPil(size={"height": 32, "width": 32}),
-                               tokenizer=tokenizer)
     processor.save_pretrained(folder)
     return folder
 
@@ -46,5 +50,62 @@ def build_tiny_owlv2(folder: Path, seed: int = 0) -> Path:
 @pytest.fixture(scope="session")
 def tiny_owlv2(tmp_path_factory) -> Path:
     """The folder of a tiny random-weight OWLv2 (built once per session)."""
+    return _tiny(tmp_path_factory, "owlv2", build_tiny_owlv2)
+
+
+def _tiny(tmp_path_factory, name: str, build) -> Path:
     pytest.importorskip("transformers")
-    return build_tiny_owlv2(tmp_path_factory.mktemp("owlv2"))
+    return build(tmp_path_factory.mktemp(name))
+
+
+
+def vocabulary() -> list[str]:
+    """A BERT word-piece vocabulary of letters, with the ids Grounding DINO hard-codes for its special tokens
+    ([CLS] 101, [SEP] 102, "." 1012, "?" 1029: `transformers.models.grounding_dino` masks text at them)."""
+    words = ["[PAD]"] + [f"[unused{i}]" for i in range(100)] + ["[CLS]", "[SEP]", "[MASK]", "[UNK]"]
+    letters = list("abcdefghijklmnopqrstuvwxyz0123456789")
+    words += letters + [f"##{c}" for c in letters] + list(",'-")
+    for token, index in ((".", 1012), ("?", 1029)):
+        words += [f"[unused{i}]" for i in range(len(words), index)] + [token]
+    return words
+
+
+def build_tiny_grounding_dino(folder: Path, seed: int = 0) -> Path:
+    """Write a ~170k-parameter Grounding DINO (Swin of 8 channels, 1-layer BERT of 16, 12 queries, images
+    resized to 32-64 px, a letter-level word-piece tokenizer) into `folder`."""
+    import torch
+    from transformers import (
+        BertTokenizerFast,
+        GroundingDinoConfig,
+        GroundingDinoForObjectDetection,
+        GroundingDinoProcessor,
+    )
+    from transformers.models.grounding_dino.image_processing_pil_grounding_dino import (
+        GroundingDinoImageProcessorPil,
+    )
+
+    words = vocabulary()
+    tokenizer = BertTokenizerFast(vocab={w: i for i, w in enumerate(words)}, model_max_length=64)
+    config = GroundingDinoConfig(
+        backbone_config={"model_type": "swin", "embed_dim": 8, "depths": [1, 1, 1, 1], "num_heads": [1, 1, 1, 1],
+                         "window_size": 2, "image_size": 32, "patch_size": 4, "out_indices": [2, 3, 4]},
+        text_config={"model_type": "bert", "vocab_size": len(words), "max_position_embeddings": 64,
+                     "hidden_size": 16, "num_hidden_layers": 1, "num_attention_heads": 2, "intermediate_size": 32},
+        d_model=64,  # the input projections' GroupNorm has 32 groups (and a 1-pixel level needs 2 channels each)
+        encoder_layers=1, decoder_layers=2,  # one decoder layer breaks the tied box-head keys
+        encoder_ffn_dim=32, decoder_ffn_dim=32, encoder_attention_heads=2, decoder_attention_heads=2,
+        num_queries=12, encoder_n_points=1, decoder_n_points=1, max_text_len=64,
+    )
+    torch.manual_seed(seed)
+    model = GroundingDinoForObjectDetection(config)
+    with torch.no_grad():  # random weights give token probabilities near 1; these keep them spread in (0, 1)
+        model.model.decoder.layer_norm.weight.mul_(0.05)
+        model.model.decoder.layer_norm.bias.zero_()
+    resize = GroundingDinoImageProcessorPil(size={"shortest_edge": 32, "longest_edge": 64})
+    return _save(folder, model, GroundingDinoProcessor(image_processor=resize, tokenizer=tokenizer))
+
+
+@pytest.fixture(scope="session")
+def tiny_grounding_dino(tmp_path_factory) -> Path:
+    """The folder of a tiny random-weight Grounding DINO (built once per session)."""
+    return _tiny(tmp_path_factory, "grounding-dino", build_tiny_grounding_dino)
