@@ -71,7 +71,7 @@ def vocabulary() -> list[str]:
 
 
 def build_tiny_grounding_dino(folder: Path, seed: int = 0) -> Path:
-    """Write a ~170k-parameter Grounding DINO (Swin of 8 channels, 1-layer BERT of 16, 12 queries, images
+    """Write a ~315k-parameter Grounding DINO (Swin of 8 channels, 1-layer BERT of 16, 12 queries, images
     resized to 32-64 px, a letter-level word-piece tokenizer) into `folder`."""
     import torch
     from transformers import (

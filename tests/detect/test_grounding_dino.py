@@ -126,3 +126,15 @@ def test_detect_command_fills_boxes_with_grounding_dino(ingested, tiny_grounding
     phrases = {" ".join(p.split()) for d in demos for p in (d.subject, d.object)}
     assert {box["label"] for r in rows for box in r["boxes"]} <= phrases
     assert all(box["score"] >= 0.0 and box["object_id"] is None for r in rows for box in r["boxes"])
+
+
+def test_reward_detector_scores_a_plain_image_with_grounding_dino(tiny_grounding_dino):
+    from narrated import RewardDetector
+    from narrated.reward.detector import ObjectNotFoundError
+
+    image = images(1, (64, 64))[0]
+    reward = RewardDetector.load(detector=GroundingDinoDetector(str(tiny_grounding_dino), threshold=0.0))
+    assert np.isfinite(reward.score(image, "the duck is in the red box"))
+    strict = RewardDetector.load(detector=GroundingDinoDetector(str(tiny_grounding_dino), threshold=1.0))
+    with pytest.raises(ObjectNotFoundError, match="not in view"):
+        strict.score(image, "the duck is in the red box")

@@ -20,10 +20,12 @@ class Config:
     data: Path
     """The dataset folder written by `narrated ingest`."""
     detector: str = "owlv2"
-    """"owlv2" (google/owlv2-base-patch16-ensemble from the Hugging Face cache or hub) or "owlv2:MODEL",
-    MODEL a hub id or a local folder (huggingface-cli download MODEL --local-dir DIR)."""
+    """"owlv2" (google/owlv2-base-patch16-ensemble from the Hugging Face cache or hub), "grounding-dino"
+    (IDEA-Research/grounding-dino-tiny), or either as KIND:MODEL, MODEL a hub id or a local folder
+    (huggingface-cli download MODEL --local-dir DIR)."""
     detector_threshold: float = DEFAULT_THRESHOLD
-    """Detections scoring below this are dropped; a frame whose subject or object has none is not used."""
+    """Detections scoring below this are dropped; a frame whose subject or object has none is not used
+    (Grounding DINO: the box threshold; its authors use 0.35)."""
     stride: int = DEFAULT_STRIDE
     """Also detect every this-many-th frame of each demonstration (for `narrated plot`); 1: all frames."""
     k: int = 3

@@ -2,7 +2,8 @@
 
 ``detect(view) -> list[Detection(label, box, score)]``: `SegmentationDetector` for simulator renders
 (with an optional noise model), `FasterRCNNDetector` for real videos (optional torchvision), and
-`OWLv2Detector` (`narrated.detect.owl`, optional transformers), an open-vocabulary detector asked for
+`OWLv2Detector` (`narrated.detect.owl`) and `GroundingDinoDetector` (`narrated.detect.grounding_dino`),
+open-vocabulary detectors (optional transformers; shared code in `narrated.detect.open_vocab`) asked for
 the narration's phrases, for real footage (`narrated.detect.video` fills an ingested dataset's boxes), and
 `PhraseMatcher` to find the detections an utterance's subject and object refer to.
 """

@@ -1,8 +1,8 @@
-"""`narrated detect`: fill the boxes of an ingested dataset with an open-vocabulary detector (OWLv2).
+"""`narrated detect`: fill the boxes of an ingested dataset with an open-vocabulary detector (OWLv2, Grounding DINO).
 
-``narrated detect --data DIR --detector owlv2[:MODEL]`` runs the detector on the frames the reward
-needs (first/last `k` of each demonstration and every `stride`-th frame inside it; see
-`narrated.detect.video`) and rewrites the frame tables in place, each file atomically.
+``narrated detect --data DIR --detector owlv2[:MODEL]`` (or ``grounding-dino[:MODEL]``) runs the detector
+on the frames the reward needs (first/last `k` of each demonstration and every `stride`-th frame inside
+it; see `narrated.detect.video`) and rewrites the frame tables in place, each file atomically.
 ``narrated ingest ... --detector`` does the same while ingesting.
 """
 
