@@ -109,3 +109,46 @@ def build_tiny_grounding_dino(folder: Path, seed: int = 0) -> Path:
 def tiny_grounding_dino(tmp_path_factory) -> Path:
     """The folder of a tiny random-weight Grounding DINO (built once per session)."""
     return _tiny(tmp_path_factory, "grounding-dino", build_tiny_grounding_dino)
+
+
+
+class _RealWeights:
+    """Find a local copy of a real model ($VARIABLE, a folder, else the Hugging Face cache; skip without one)
+    and count how many ground-truth boxes its detections hit."""
+
+    def __call__(self, variable: str, model: str) -> str:
+        import os
+
+        if os.environ.get(variable):
+            return os.environ[variable]
+        try:
+            from huggingface_hub import try_to_load_from_cache
+
+            cached = try_to_load_from_cache(model, "config.json")
+        except Exception:  # noqa: BLE001 - any failure means no usable cache
+            cached = None
+        if not isinstance(cached, str):
+            pytest.skip(f"no local copy of {model}: set {variable}=DIR after "
+                        f"`huggingface-cli download {model} --local-dir DIR`")
+        return model
+
+    @staticmethod
+    def hits(found, truth) -> int:
+        """Ground-truth boxes (dataset rows) overlapped by a detection of their label by IoU > 0.3."""
+        count = 0
+        for row in truth:
+            boxes = [d.box for d in found if d.label == row["label"]]
+            count += any(_iou(b, (row["x1"], row["y1"], row["x2"], row["y2"])) > 0.3 for b in boxes)
+        return count
+
+
+def _iou(a, b) -> float:
+    inter = max(0.0, min(a[2], b[2]) - max(a[0], b[0])) * max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
+    return inter / union if union > 0 else 0.0
+
+
+@pytest.fixture
+def real_weights() -> _RealWeights:
+    """`real_weights(VARIABLE, MODEL_ID)`: a local copy of a real model or a skip; `.hits(found, truth)`."""
+    return _RealWeights()

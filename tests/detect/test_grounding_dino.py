@@ -138,3 +138,14 @@ def test_reward_detector_scores_a_plain_image_with_grounding_dino(tiny_grounding
     strict = RewardDetector.load(detector=GroundingDinoDetector(str(tiny_grounding_dino), threshold=1.0))
     with pytest.raises(ObjectNotFoundError, match="not in view"):
         strict.score(image, "the duck is in the red box")
+
+
+
+@pytest.mark.slow
+def test_real_grounding_dino_finds_the_simulated_objects(tiny_dataset_factory, real_weights):
+    model = real_weights("NARRATED_GROUNDING_DINO", DEFAULT_GROUNDING_DINO)
+    data = NVDDataset(tiny_dataset_factory(videos=1, seed=3, demos=4, image_size=64))
+    frame = next(iter(data.read_frames(data.video_ids[0])))
+    truth = data.video_frames(data.video_ids[0]).to_pylist()[0]["boxes"]
+    found = GroundingDinoDetector(model, threshold=0.35)(frame, queries=[row["label"] for row in truth])
+    assert real_weights.hits(found, truth) >= len(truth) // 2, f"found {found} for {truth}"

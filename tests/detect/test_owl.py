@@ -4,7 +4,6 @@ frames.parquet, fine-tuning on an ingested simulated video with no simulator box
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import replace
 from pathlib import Path
 
@@ -196,39 +195,12 @@ def test_plot_draws_score_over_time_for_an_ingested_video(ingested, tmp_path):
     assert path.is_file() and path.stat().st_size > 1000
 
 
-def local_owlv2() -> str | None:
-    """A local copy of the real OWLv2: $NARRATED_OWLV2 (a folder), else the Hugging Face cache."""
-    folder = os.environ.get("NARRATED_OWLV2")
-    if folder:
-        return folder
-    try:
-        from huggingface_hub import try_to_load_from_cache
-
-        cached = try_to_load_from_cache(DEFAULT_OWLV2, "config.json")
-    except Exception:  # noqa: BLE001 - any failure means no usable cache
-        return None
-    return DEFAULT_OWLV2 if isinstance(cached, str) else None
-
 
 @pytest.mark.slow
-def test_real_owlv2_finds_the_simulated_objects(simulated):
-    model = local_owlv2()
-    if model is None:
-        pytest.skip(f"no local copy of {DEFAULT_OWLV2}: set NARRATED_OWLV2=DIR after "
-                    f"`huggingface-cli download {DEFAULT_OWLV2} --local-dir DIR`")
+def test_real_owlv2_finds_the_simulated_objects(simulated, real_weights):
+    model = real_weights("NARRATED_OWLV2", DEFAULT_OWLV2)
     data = NVDDataset(simulated[0].parent.parent)
     frame = next(iter(data.read_frames(data.video_ids[0])))
     truth = data.video_frames(data.video_ids[0]).to_pylist()[0]["boxes"]
-    detector = OWLv2Detector(model, threshold=0.1)
-    found = detector(frame, queries=[row["label"] for row in truth])
-    hits = 0
-    for row in truth:
-        boxes = [d.box for d in found if d.label == row["label"]]
-        hits += any(_iou(b, (row["x1"], row["y1"], row["x2"], row["y2"])) > 0.3 for b in boxes)
-    assert hits >= len(truth) // 2, f"found {found} for {truth}"
-
-
-def _iou(a, b) -> float:
-    inter = max(0.0, min(a[2], b[2]) - max(a[0], b[0])) * max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
-    return inter / union if union > 0 else 0.0
+    found = OWLv2Detector(model, threshold=0.1)(frame, queries=[row["label"] for row in truth])
+    assert real_weights.hits(found, truth) >= len(truth) // 2, f"found {found} for {truth}"
