@@ -283,6 +283,12 @@ def test_an_output_through_a_broken_link_is_refused_before_work(argv, command, c
     assert outcome.changed == set()
 
 
+def test_a_video_through_a_looping_link_is_named_as_one(cli, paths, tmp_path):
+    os.symlink("clip.mp4", tmp_path / "work" / "clip.mp4")
+    outcome = cli(["ingest", "clip.mp4", "--transcript", paths["vtt"], "--out", "ing"])
+    assert_one_line_error(outcome, "ingest", 2, "no such video file (a symbolic link that leads nowhere")
+
+
 def test_record_writes_into_a_relative_out(cli, tmp_path):
     outcome = cli(["record", "--out", "rec", "--random", "--episodes", "1"])
     assert outcome.code == 0, outcome.err

@@ -61,6 +61,9 @@ class NVDDataset:
         fps, size = self.info.get("fps"), self.info.get("image_size")
         if isinstance(fps, bool) or not isinstance(fps, int | float) or not (math.isfinite(fps) and fps > 0):
             raise DatasetError(f"{info_path}: 'fps' is {fps!r}, not a positive number; regenerate the dataset")
+        if fps > MAX_FPS:
+            raise DatasetError(f"{info_path}: 'fps' is {fps!r}, not a video frame rate (at most {MAX_FPS}); "
+                               "regenerate the dataset")
         if size is not None and not (isinstance(size, list) and len(size) == 2
                                      and all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in size)):
             raise DatasetError(f"{info_path}: 'image_size' is {size!r}, not [width, height]; regenerate the dataset")
@@ -165,7 +168,8 @@ class NVDDataset:
             raise DatasetError(f"{self.root / 'frames.parquet'}: the rows of {video_id} are not frames "
                                f"0..{expected - 1} in order ({gaps or 'indices out of order or repeated'}); "
                                "regenerate or re-ingest it")
-        _check_boxes(rows, self.root / "frames.parquet", video_id)
+        size = self.info.get("image_size")
+        _check_boxes(rows, self.root / "frames.parquet", video_id, tuple(size) if size else None)
         return rows
 
     def read_frames(self, video_id: str) -> Iterator:
@@ -201,6 +205,8 @@ def _checked_episode(episode: Any, where: str) -> dict[str, Any]:
 
 
 _BOX_FIELDS = ("label", "x1", "y1", "x2", "y2")
+#: Highest frame rate a dataset may claim; pixels a box may reach past the image (as `narrated.reward.features`).
+MAX_FPS, EDGE_TOLERANCE = 1000, 0.5
 
 
 def _check_frame_columns(table, path: Path) -> None:
@@ -220,7 +226,7 @@ def _check_frame_columns(table, path: Path) -> None:
         raise DatasetError(f"{path}: {'; '.join(problems)}; regenerate or re-ingest the dataset")
 
 
-def _check_boxes(rows, path: Path, video_id: str) -> None:
+def _check_boxes(rows, path: Path, video_id: str, size: tuple[int, int] | None = None) -> None:
     """Refuse boxes of one video's rows with a NaN or infinite coordinate, or reversed (x2 < x1 or y2 < y1; a
     detector's box clipped to the image may have no area, and is refused only if a segment trains on it)."""
     import numpy as np
@@ -232,13 +238,19 @@ def _check_boxes(rows, path: Path, video_id: str) -> None:
     x1, y1, x2, y2 = (np.asarray(pc.struct_field(boxes, f).to_numpy(zero_copy_only=False), dtype=np.float64)
                       for f in ("x1", "y1", "x2", "y2"))
     finite = np.isfinite(x1) & np.isfinite(y1) & np.isfinite(x2) & np.isfinite(y2)
-    bad = ~finite | (x2 < x1) | (y2 < y1)
+    reversed_ = (x2 < x1) | (y2 < y1)
+    outside = np.zeros_like(finite) if size is None else (
+        (np.minimum(x1, x2) < -EDGE_TOLERANCE) | (np.minimum(y1, y2) < -EDGE_TOLERANCE)
+        | (np.maximum(x1, x2) > size[0] + EDGE_TOLERANCE) | (np.maximum(y1, y2) > size[1] + EDGE_TOLERANCE))
+    bad = ~finite | reversed_ | outside
     if bad.any():
         index = int(np.argmax(bad))
         owner = np.repeat(np.asarray(rows["frame_index"].to_pylist()), pc.list_value_length(rows["boxes"])
                           .fill_null(0).to_numpy(zero_copy_only=False))
         box = (x1[index], y1[index], x2[index], y2[index])
-        what = "a NaN or infinite coordinate" if not finite[index] else "reversed corners (need x2 >= x1, y2 >= y1)"
+        what = ("a NaN or infinite coordinate" if not finite[index] else
+                "reversed corners (need x2 >= x1, y2 >= y1)" if reversed_[index] else
+                f"corners outside the {size[0]}x{size[1]} image")
         raise DatasetError(f"{path}: {video_id} frame {owner[index]} has a box with {what} "
                            f"({', '.join(f'{v:g}' for v in box)}), {int(bad.sum())} such box(es) in all; "
                            "regenerate or re-ingest the video")

@@ -145,7 +145,8 @@ def probe_video(path: Path) -> VideoInfo:
         IngestError: the file is missing, cannot be decoded, or has no video frames.
     """
     if not path.is_file():
-        raise IngestError(f"{path}: no such video file")
+        broken = " (a symbolic link that leads nowhere: dangling, or a loop)" if path.is_symlink() else ""
+        raise IngestError(f"{path}: no such video file{broken}")
     try:
         reader = imageio_ffmpeg.read_frames(str(path))
         meta = next(reader)
