@@ -65,15 +65,22 @@ def test_box_and_text_thresholds_drop_detections(tiny_grounding_dino):
         GroundingDinoDetector(folder, text_threshold=1.5)
 
 
-def test_prompt_puts_phrases_first_and_maps_tokens_back(tiny_grounding_dino):
-    prompt, spans = prompt_of(["Duck", "rubber duck", "bowl"], np.array([0, 0, 1]))
+def test_prompts_put_phrases_first_map_tokens_back_and_split_when_too_long(tiny_grounding_dino):
+    prompt, spans = prompt_of(["Duck", "bowl", "rubber duck"], np.array([0, 1, 0]))
     assert prompt == "duck . bowl . rubber duck ."
     assert [prompt[s:e] for s, e, _ in spans] == ["duck", "bowl", "rubber duck"] and [g for *_, g in spans] == [0, 1, 0]
-    detector = GroundingDinoDetector(str(tiny_grounding_dino), threshold=0.0)
-    groups, length = detector._token_groups(prompt, spans, ["duck", "bowl"])
-    assert length == 64 and set(groups[:30].tolist()) == {-1, 0, 1}
-    with pytest.raises(DetectorError, match="64-token prompt.*ask for fewer"):
-        detector.detect_batch(images(1), [f"object number {i}" for i in range(8)])
+    detector = GroundingDinoDetector(str(tiny_grounding_dino), threshold=0.0, text_threshold=0.0)
+    [(prompt, groups)] = detector.prompts(["duck", "rubber duck", "bowl"], np.array([0, 0, 1]))
+    assert prompt == "duck . bowl . rubber duck ." and groups.size == 64
+    tokens = detector.processor.tokenizer(prompt)["input_ids"]  # letter-level: [CLS] d u c k . b o w l . ...
+    assert groups[:12].tolist() == [-1, 0, 0, 0, 0, -1, 1, 1, 1, 1, -1, 0] and tokens[5] == 1012
+    many = [f"object number {i}" for i in range(8)]  # 8 x 16 tokens: more than the tiny model's 64
+    split = detector.prompts(many, np.arange(8))
+    assert len(split) > 1 and sorted(g for _, groups in split for g in set(groups.tolist()) - {-1}) == list(range(8))
+    found = detector.detect_batch(images(2), many)
+    assert all({d.label for d in f} == set(many) for f in found)
+    with pytest.raises(DetectorError, match="longer than Grounding DINO's 64-token prompt"):
+        detector.detect_batch(images(1), [" ".join(["object"] * 12)])  # 72 letters
 
 
 def test_missing_weights_name_the_download(tmp_path, monkeypatch):

@@ -17,8 +17,8 @@ Thresholds, as in Grounding DINO's own post-processing (`box_threshold` / `text_
 
 The authors use a box threshold of 0.35 (0.3 in the Hugging Face example); the shared default of
 ``--detector-threshold`` (0.1) suits OWLv2's lower scores, so pass ``--detector-threshold 0.35`` here.
-The texts are ordered phrases first, synonyms after, so a prompt longer than the model's
-`max_text_len` (256 tokens) loses synonyms before phrases; a phrase that does not fit is an error.
+Texts that do not fit the model's `max_text_len` (256 tokens) in one prompt are split over several
+prompts (phrases first, synonyms after), one forward pass each, their boxes pooled per phrase.
 
 Weights: a Hugging Face model id (default ``IDEA-Research/grounding-dino-tiny``, 172 M parameters,
 downloaded into the Hugging Face cache on first use) or a local folder
@@ -62,17 +62,15 @@ def load_grounding_dino(model: str = DEFAULT_GROUNDING_DINO, device: str = "cpu"
 
 
 def prompt_of(texts: list[str], group: np.ndarray) -> tuple[str, list[tuple[int, int, int]]]:
-    """The prompt for `texts` (phrases first, then synonyms) and each text's (start, end, phrase index).
+    """The prompt for `texts`, in their order, and each text's (start, end, phrase index) in it.
 
-    >>> prompt_of(["duck", "rubber duck", "bowl"], np.array([0, 0, 1]))
+    >>> prompt_of(["Duck", "bowl", "rubber duck"], np.array([0, 1, 0]))
     ('duck . bowl . rubber duck .', [(0, 4, 0), (7, 11, 1), (14, 25, 0)])
     """
-    first = {int(np.flatnonzero(group == g)[0]) for g in set(group.tolist())}  # each phrase's own text
-    order = sorted(range(len(texts)), key=lambda i: i not in first)
     prompt, spans = "", []
-    for i in order:
-        text = texts[i].lower()
-        spans.append((len(prompt), len(prompt) + len(text), int(group[i])))
+    for text, index in zip(texts, group, strict=True):
+        text = text.lower()
+        spans.append((len(prompt), len(prompt) + len(text), int(index)))
         prompt += f"{text} . "
     return prompt.rstrip(), spans
 
@@ -104,41 +102,54 @@ class GroundingDinoDetector(OpenVocabularyDetector):
         """`OpenVocabularyDetector.describe` plus the text threshold."""
         return {**super().describe(), "text_threshold": self.text_threshold}
 
-    def _token_groups(self, prompt: str, spans: list[tuple[int, int, int]], phrases: list[str]):
-        """The phrase index of each prompt token (-1: separators, special tokens, padding)."""
+    def prompts(self, texts: list[str], group: np.ndarray) -> list[tuple[str, np.ndarray]]:
+        """The prompts asking for `texts` — one, or several when they do not fit the model's `max_text_len`
+        tokens (phrases first, synonyms after) — each with the phrase index of its tokens (-1: none).
+
+        Raises:
+            DetectorError: one text alone is longer than a prompt.
+        """
         length = int(getattr(self.network.config, "max_text_len", 256))
-        offsets = self.processor.tokenizer(prompt, return_offsets_mapping=True, truncation=True,
-                                           max_length=length)["offset_mapping"]
+        first = {int(np.flatnonzero(group == g)[0]) for g in set(group.tolist())}  # each phrase's own text
+        chunks: list[list[int]] = [[]]
+        for i in sorted(range(len(texts)), key=lambda i: i not in first):
+            if self._length([texts[i]]) > length:
+                raise DetectorError(f"{texts[i]!r} is longer than Grounding DINO's {length}-token prompt")
+            if chunks[-1] and self._length([texts[j] for j in chunks[-1] + [i]]) > length:
+                chunks.append([])
+            chunks[-1].append(i)
+        return [self._token_groups([texts[i] for i in chunk], group[chunk], length) for chunk in chunks]
+
+    def _length(self, texts: list[str]) -> int:
+        return len(self.processor.tokenizer(prompt_of(texts, np.zeros(len(texts)))[0])["input_ids"])
+
+    def _token_groups(self, texts: list[str], group: np.ndarray, length: int) -> tuple[str, np.ndarray]:
+        prompt, spans = prompt_of(texts, group)
         groups = np.full(length, -1)
-        for token, (start, end) in enumerate(offsets):
+        for token, (start, end) in enumerate(self.processor.tokenizer(prompt, return_offsets_mapping=True)
+                                             ["offset_mapping"]):
             owner = [g for s, e, g in spans if s <= start < e] if end > start else []
             if owner:
                 groups[token] = owner[0]
-        lost = [p for i, p in enumerate(phrases) if not np.any(groups == i)]
-        if lost:
-            raise DetectorError(f"too many phrases for Grounding DINO's {length}-token prompt: {lost[0]!r} does not "
-                                "fit; ask for fewer objects at a time")
-        return groups, length
+        return prompt, groups
 
     def _run(self, images: list[np.ndarray], phrases: list[str], texts: list[str], group: np.ndarray):
         import torch
 
-        prompt, spans = prompt_of(texts, group)
-        groups, length = self._token_groups(prompt, spans, phrases)
-        inputs = self.processor(images=images, text=[prompt] * len(images), return_tensors="pt", truncation=True,
-                                max_length=length)
-        with torch.no_grad():
-            output = self.network(**{k: v.to(self.device) for k, v in inputs.items()})
-        probabilities = torch.sigmoid(output.logits).cpu().numpy()  # (B, boxes, max_text_len): per token
-        centres = output.pred_boxes.cpu().numpy()  # (B, boxes, 4): cx, cy, w, h relative to the image
-        results = []
-        for image, tokens, boxes in zip(images, probabilities, centres, strict=True):
-            height, width = image.shape[:2]
-            corners = np.stack([boxes[:, 0] - boxes[:, 2] / 2, boxes[:, 1] - boxes[:, 3] / 2,
+        found = [([], []) for _ in images]  # per image: the boxes and scores of each prompt
+        for prompt, groups in self.prompts(texts, group):
+            inputs = self.processor(images=images, text=[prompt] * len(images), return_tensors="pt")
+            with torch.no_grad():
+                output = self.network(**{k: v.to(self.device) for k, v in inputs.items()})
+            probabilities = torch.sigmoid(output.logits).cpu().numpy()  # (B, boxes, max_text_len): per token
+            centres = output.pred_boxes.cpu().numpy()  # (B, boxes, 4): cx, cy, w, h relative to the image
+            for (corners, scores), image, tokens, boxes in zip(found, images, probabilities, centres, strict=True):
+                height, width = image.shape[:2]
+                box = np.stack([boxes[:, 0] - boxes[:, 2] / 2, boxes[:, 1] - boxes[:, 3] / 2,
                                 boxes[:, 0] + boxes[:, 2] / 2, boxes[:, 1] + boxes[:, 3] / 2], axis=1)
-            corners = np.clip(corners * [width, height, width, height], 0, [width, height, width, height])
-            per_phrase = group_max(tokens[:, : groups.size], groups[: tokens.shape[1]], len(phrases))
-            box = per_phrase.max(axis=1, keepdims=True)
-            scores = np.where(per_phrase >= self.text_threshold, box, -1.0)  # a box's score, for its phrases only
-            results.append(pick_boxes(phrases, scores, corners, self.threshold, self.per_query, self.nms_iou))
-        return results
+                corners.append(np.clip(box * [width, height, width, height], 0, [width, height, width, height]))
+                per_phrase = group_max(tokens[:, : groups.size], groups[: tokens.shape[1]], len(phrases))
+                best = per_phrase.max(axis=1, keepdims=True)  # the box's score, for the phrases it names only
+                scores.append(np.where(per_phrase >= self.text_threshold, best, -1.0))
+        return [pick_boxes(phrases, np.concatenate(scores), np.concatenate(corners), self.threshold, self.per_query,
+                           self.nms_iou) for corners, scores in found]
