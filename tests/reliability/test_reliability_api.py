@@ -215,7 +215,7 @@ def test_a_reward_checkpoint_loader_names_what_it_was_given(tmp_path):
     (lie / "config.json").write_text(json.dumps(config))
     with pytest.raises(CheckpointError, match="do not fit the model in config.json") as error:
         load_checkpoint(lie)
-    assert "\n" not in str(error.value)
+    assert "\n" not in str(error.value) and len(str(error.value)) < 500  # torch lists every mismatch
 
 
 def test_a_damaged_trainer_state_is_refused_with_what_to_do(tmp_path):

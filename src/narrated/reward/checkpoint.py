@@ -172,6 +172,7 @@ def load_checkpoint(folder: str | Path):
         model.load_state_dict(state)
     except RuntimeError as error:
         detail = " ".join(str(error).split())
+        detail = detail if len(detail) <= 240 else detail[:240] + " ..."
         raise CheckpointError(f"{folder}: the weights do not fit the model in config.json ({detail}); re-train or "
                               "re-copy the checkpoint") from error
     return model.eval(), vocab, config
