@@ -180,6 +180,17 @@ def input_path(name: str, path: str | os.PathLike, kind: str = "any", hint: str 
         raise PathError(f"{flag(name)} {path} is a folder, not a file{tail}")
 
 
+def apart(out_name: str, out: str | os.PathLike, in_name: str, source: str | os.PathLike) -> None:
+    """Raise `PathError` if output folder `out` is the input folder `source`, lies inside it or holds it (writing
+    it would change or, with --overwrite, replace the input)."""
+    if "://" in str(out) or "://" in str(source):
+        return
+    out_path, source_path = Path(out).resolve(), Path(source).resolve()
+    if out_path == source_path or source_path in out_path.parents or out_path in source_path.parents:
+        raise PathError(f"{flag(out_name)} {out} and {flag(in_name)} {source} overlap: the output would change the "
+                        f"input; choose an {flag(out_name)} outside {source}")
+
+
 def holds_policy_checkpoint(path: str | os.PathLike) -> bool:
     """Whether folder `path` holds a policy checkpoint (`narrated train-policy`: its config.json names an
     ``obs_mode``), read without loading it: reward-checkpoint options refuse one before any work."""
@@ -232,7 +243,7 @@ FIELD_RULES: dict[str, tuple[str, Any]] = {
 COUNT_LIMITS = {"videos": 10_000, "workers": 64, "n_envs": 64, "images": 1_000_000, "timesteps": 100_000_000,
                 "rgb_timesteps": 100_000_000, "min_demos": 100, "max_demos": 100, "buffer_size": 10_000_000,
                 "batch_size": 65_536, "rgb_batch_size": 65_536, "episodes": 1_000_000, "embed_dim": 4096,
-                "hidden": 4096, "relations_timesteps": 100_000_000}
+                "hidden": 4096, "relations_timesteps": 100_000_000, "seed": 2**32 - 1}
 
 
 def check_fields(config: Any) -> None:

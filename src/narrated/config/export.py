@@ -26,7 +26,8 @@ class Config:
 
     def validate(self) -> None:
         """Cross-field checks (the CLI calls this before work starts)."""
-        from narrated.errors import at_least
+        from narrated.errors import apart, at_least
 
         if self.keyframe_interval is not None:
             at_least("keyframe_interval", self.keyframe_interval, 1)
+        apart("out", self.out, "data", self.data)

@@ -68,6 +68,8 @@ class CheckedNested:
         if out is not None and holds_policy_checkpoint(out):
             raise PathError(f"--out {out} holds a policy checkpoint (`narrated train-policy`), which this would "
                             "overwrite; choose another --out")
+        if out is not None and "://" not in str(out) and (Path(out) / "meta" / "info.json").is_file():
+            raise PathError(f"--out {out} is a dataset; write the checkpoint to a folder of its own")
 
 
 def check_nested(config: Any) -> None:
