@@ -175,6 +175,8 @@ CASES = [
          _boxes(lambda b: {**b, "y2": float("inf")})),
     Case("frames-box-outside", FT, 2, "frame 0 has a box with corners outside the 32x32 image",
          _boxes(lambda b: {**b, "x2": 5000.0})),
+    Case("info-image-size-lies", FT, 2, "frames are 32x32 but the dataset's info.json says 640x480",
+         lambda r: _info(r, image_size=[640, 480])),  # finetune normalised the boxes by the claim
     Case("info-fps-absurd", FT, 2, "'fps' is 1e+300, not a video frame rate", lambda r: _info(r, fps=1e300)),
     Case("frames-box-reversed", FT, 2, "frame 0 has a box with reversed corners",
          _boxes(lambda b: {**b, "x1": b["x2"] + 3})),

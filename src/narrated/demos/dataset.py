@@ -183,6 +183,15 @@ class NVDDataset:
         return _checked_frames(read_video_frames(path, fps=self.fps), path, self.episode(video_id).get("n_frames"),
                                tuple(size) if size else None)
 
+    def check_frame_size(self, video_id: str) -> None:
+        """Refuse a video whose frames are of another size than ``info.json``'s ``image_size``, by which its boxes
+        are normalised (decodes one frame). Nothing to check without an ``image_size`` or an mp4."""
+        path = self.root / "videos" / f"{plain_name(video_id, 'video id')}.mp4"
+        if self.info.get("image_size") and path.is_file():
+            frames = self.read_frames(video_id)
+            next(frames, None)
+            frames.close()
+
     def __len__(self) -> int:
         return len(self.episodes)
 

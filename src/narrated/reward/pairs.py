@@ -100,6 +100,7 @@ def demonstration_examples(dataset_path: str | Path, k: int = 3, matcher=None, v
     skipped: dict[str, int] = {}
     kept = 0
     for video_id in dataset.video_ids[:videos]:
+        dataset.check_frame_size(video_id)  # the boxes are normalised by info.json's image_size
         table = dataset.video_frames(video_id).select(["frame_index", "boxes"]).to_pylist()
         boxes = {row["frame_index"]: detections_from_boxes(row["boxes"]) for row in table}
         for seg in segment(dataset.narration(video_id), len(table), dataset.fps, k):
