@@ -198,7 +198,7 @@ def test_benchmark_writes_a_row_per_run(tmp_path):
 
 
 @pytest.mark.parametrize(("overrides", "message"), [
-    ({"task": "relations", "relation_weights": (1.0, 1.0)}, "6 non-negative numbers"),
+    ({"task": "relations", "relation_weights": (1.0, 1.0)}, "6 finite non-negative numbers"),
     ({"task": "relations", "relation_weights": (0.0,) * 6}, "not all 0"),
     ({"relation_weights": (1.0,) * 6}, "--task relations only"),
     ({"goal_encoding": "embedding"}, "--task relations only"),

@@ -23,7 +23,6 @@ choice.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 
 import gymnasium as gym
@@ -44,6 +43,7 @@ from narrated.policy.envs.tasks import (  # noqa: F401  (re-exported: the env's 
     TEST_SEED_START,
     Episode,
     Task,
+    check_relations,
     release_offsets,
     sample_episode,
     sample_relation_episode,
@@ -130,7 +130,7 @@ class PlaceObjectEnv(gym.Env):
         from narrated.policy.rewards import make_reward
         from narrated.sim import TabletopScene
 
-        self.relations = _check_relations(relations, relation_weights)
+        self.relations = check_relations(relations, relation_weights)
         self.relation_weights = None if relation_weights is None else tuple(float(w) for w in relation_weights)
         if goal_encoding not in GOAL_ENCODINGS:
             raise ValueError(f"goal_encoding must be one of {GOAL_ENCODINGS}, got {goal_encoding!r}")
@@ -147,14 +147,7 @@ class PlaceObjectEnv(gym.Env):
             self.goal_features = 0 if self.relations is None else len(RELATIONS)
         self.observation_space = observation_space(obs_mode, self.goal_features)
         self.action_space = spaces.Discrete(len(ACTIONS))
-        if split not in SUBJECTS:
-            raise ValueError(f"split must be 'seen' or 'unseen', got {split!r}")
-        if isinstance(synthesis_samples, bool) or not isinstance(synthesis_samples, int) or synthesis_samples < 1:
-            raise ValueError(f"synthesis_samples must be an integer >= 1, got {synthesis_samples!r}")
-        if box_source not in BOX_SOURCES:
-            raise ValueError(f"box_source must be one of {BOX_SOURCES}, got {box_source!r}")
-        if task is not None and task.relation not in (self.relations or ("in",)):
-            raise ValueError(f"the task asks for {task.relation!r}, which relations={self.relations!r} leaves out")
+        _check_options(split, synthesis_samples, box_source, task, self.relations)
         self.obs_mode, self.split, self.task, self.shaped = obs_mode, split, task, shaped
         self.box_source = box_source
         self.render_mode = render_mode
@@ -389,17 +382,13 @@ class PlaceObjectEnv(gym.Env):
         return info
 
 
-def _check_relations(relations, weights) -> tuple[str, ...] | None:
-    if relations is None:
-        if weights is not None:
-            raise ValueError("relation_weights needs relations=")
-        return None
-    relations = tuple(relations)
-    unknown = [r for r in relations if r not in RELATIONS]
-    if not relations or unknown:
-        raise ValueError(f"relations must be a non-empty subset of {', '.join(RELATIONS)}; got {relations!r}")
-    if weights is not None and (len(weights) != len(relations) or not all(math.isfinite(w) for w in weights)
-                                or min(weights) < 0 or sum(weights) <= 0):
-        raise ValueError(f"relation_weights must be {len(relations)} finite non-negative numbers, not all 0; "
-                         f"got {weights!r}")
-    return relations
+def _check_options(split: str, synthesis_samples, box_source: str, task: Task | None, relations) -> None:
+    """`ValueError` for a constructor argument of `PlaceObjectEnv` out of its range."""
+    if split not in SUBJECTS:
+        raise ValueError(f"split must be 'seen' or 'unseen', got {split!r}")
+    if isinstance(synthesis_samples, bool) or not isinstance(synthesis_samples, int) or synthesis_samples < 1:
+        raise ValueError(f"synthesis_samples must be an integer >= 1, got {synthesis_samples!r}")
+    if box_source not in BOX_SOURCES:
+        raise ValueError(f"box_source must be one of {BOX_SOURCES}, got {box_source!r}")
+    if task is not None and task.relation not in (relations or ("in",)):
+        raise ValueError(f"the task asks for {task.relation!r}, which relations={relations!r} leaves out")

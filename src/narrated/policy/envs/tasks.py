@@ -76,6 +76,23 @@ def weights_problem(weights, count: int = len(RELATIONS)) -> str | None:
     return None
 
 
+def check_relations(relations, weights) -> tuple[str, ...] | None:
+    """The env's `relations` as a tuple (None: the "in" task alone); `ValueError` for unknown relations or
+    weights that `weights_problem` refuses."""
+    if relations is None:
+        if weights is not None:
+            raise ValueError("relation_weights needs relations=")
+        return None
+    relations = tuple(relations)
+    unknown = [r for r in relations if r not in RELATIONS]
+    if not relations or unknown:
+        raise ValueError(f"relations must be a non-empty subset of {', '.join(RELATIONS)}; got {relations!r}")
+    problem = weights_problem(weights, len(relations))
+    if problem:
+        raise ValueError(problem.replace("relation weights", "relation_weights", 1))
+    return relations
+
+
 #: What a sentence says for each relation ("put the duck <phrase> the red box").
 RELATION_PHRASES = {"in": "inside", "on": "on top of", "behind": "behind", "in front of": "in front of",
                     "left of": "to the left of", "right of": "to the right of"}
