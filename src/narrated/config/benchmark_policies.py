@@ -6,7 +6,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from narrated.config.choices import ExecutorKind, ObsMode, RewardKind, Task
-from narrated.errors import ConfigError
+from narrated.config.train_policy import check_run_seeds
+from narrated.errors import ConfigError, check_fields, holds_policy_checkpoint, input_path, validate_on_init
 
 #: Relation sampling weights of Table 2b's six-relation runs and the shipped policy (in, on, behind, in front of,
 #: left of, right of): the two precise tasks twice as often as each directional one (docs/policy.md says why).
@@ -73,20 +74,14 @@ class Config:
     """Shaping return per metre gained towards the goal; None: the reward provider's (R_gt 20, R_d 5)."""
 
     def __post_init__(self) -> None:
-        from narrated.errors import validate_on_init
-
         validate_on_init(self)
 
     def validate(self) -> None:
         """Raise `narrated.errors.ConfigError` for a setting out of range or inconsistent with another."""
-        from narrated.errors import check_fields
         from narrated.executors import check_executor
 
         check_fields(self)
         check_executor(self.executor, self.ray_address, self.gpus_per_run)
-        from narrated.config.train_policy import check_run_seeds
-        from narrated.errors import holds_policy_checkpoint, input_path
-
         check_run_seeds("seeds", self.seeds)
         if self.detector is not None and "://" not in str(self.detector):
             input_path("detector", self.detector, "dir", "give a reward checkpoint folder (`narrated finetune`)")
