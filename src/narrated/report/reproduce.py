@@ -185,11 +185,16 @@ def _rollouts(policy_dir: str, sentences: tuple[str, ...], ctx, stem: str) -> li
     return videos
 
 
+def _section(table, curves: str, caption: str, notes: list[str], videos: list[list[str]]) -> SectionResult:
+    """A policy stage's report section: its measured table, its learning curves (if drawn) and videos."""
+    images = [[str(table.curves_png), curves]] if table.curves_png else []
+    header, rows = table.table()
+    return SectionResult([Table(header, rows, caption)], notes, images, videos)
+
+
 def _policies(budget: PolicyBudget, shared: Shared, ctx) -> SectionResult:
     """Table 2: train each (network, reward) policy, evaluate it on seen and unseen objects, record a few rollouts."""
     table = _measure(budget, shared, ctx)
-    images = [[str(table.curves_png), "Test success (seen objects) against training episodes"]] if table.curves_png \
-        else []
     shown = [r for r in table.runs if r.group == ("object", "learned", True)] or list(table.runs)
     videos = _rollouts(min(shown, key=lambda r: r.seed).policy_dir, budget.instructions, ctx, "rollout")
     ctx.advance(1.0)
@@ -202,29 +207,27 @@ def _policies(budget: PolicyBudget, shared: Shared, ctx) -> SectionResult:
     notes.append(f"RGBPolicyNet trains with batch {config.rgb_batch_size}, not the paper's 512: one 512-image "
                  "gradient step takes about 2.5 s on this CPU; its replayed images are shifted by up to "
                  f"{config.rgb_augment_shift} px (DrQ-style augmentation, not in the paper).")
-    header, rows = table.table()
-    return SectionResult([Table(header, rows, "Success rate by the ground-truth rule (mean ± half the range "
-                                                    "over seeds), beside the paper's Table 2")], notes, images, videos)
+    return _section(table, "Test success (seen objects) against training episodes",
+                    "Success rate by the ground-truth rule (mean ± half the range over seeds), beside the paper's "
+                    "Table 2", notes, videos)
 
 
 def _relations(budget: PolicyBudget, shared: Shared, ctx) -> SectionResult:
     """Table 2b: the six-relation ObjectPolicyNet per reward and seed, per relation; one rollout video each."""
     table = _measure(budget, shared, ctx)
-    images = [[str(table.curves_png), "Test success per relation (seen objects) against training episodes"]] \
-        if table.curves_png else []
     multi = [r for r in table.runs if r.policy == "multi"]
     chosen = min((r for r in multi if r.reward == "learned"), key=lambda r: r.seed, default=multi[0])
     videos = _rollouts(chosen.policy_dir, budget.instructions, ctx, "relation_rollout")
+    ctx.advance(1.0)
     config = budget.benchmark
     notes = [f"{config.relations_timesteps} action selections per six-relation run, {len(config.seeds)} seed(s), "
              f"{config.test_episodes} test episodes per relation and split; R_d uses this run's HardNeg detector."]
     if shared.budget == "quick":
         notes.append("Quick budget: far below Table 2b's (30000 selections, 3 seeds, 200 episodes, both rewards, the "
                      "'in' specialist beside it; see README); a pipeline check, not the measurement.")
-    ctx.advance(1.0)
-    header, rows = table.table()
-    return SectionResult([Table(header, rows, "Success rate by the ground-truth rule per relation (mean ± half "
-                                                    "the range over seeds)")], notes, images, videos)
+    return _section(table, "Test success per relation (seen objects) against training episodes",
+                    "Success rate by the ground-truth rule per relation (mean ± half the range over seeds)", notes,
+                    videos)
 
 
 def _report(budget: dict, shared: Shared, ctx) -> ReportResult:
