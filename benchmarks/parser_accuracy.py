@@ -14,8 +14,9 @@ held-out and fresh sets are scored only when named.
 Public sets (`tests/language/data/public/`, sentences copied verbatim from COCO captions, LIBERO, CALVIN and
 ALFRED, annotated by the rule in its README): head noun + relation of every goal `parse_all` returns, or a
 refusal where no goal is expected; *mislabelled goals* counts the returned goals that are not expected.
-`public_held_out`, `public_fresh` and `public_fresh2` (BridgeData V2) are the sets never tuned on
-(see the README for which parser each was first scored with).
+`public_held_out`, `public_fresh` and `public_fresh2` (BridgeData V2) and `public_fresh3` (Flickr30k captions,
+TEACh dialogue, Language-Table narration) are the sets never tuned on (see the README for which parser each
+was first scored with); `fresh3` is also scored per source.
 
 Targets (`FIXTURE_TARGETS`, checked here rather than in the unit tests): exact-match accuracy on the
 fixture's goal utterances of at least 0.97 for the rule backend and 0.85 for spaCy; the command exits 1
@@ -49,7 +50,9 @@ DATA = Path(__file__).resolve().parents[1] / "tests" / "language" / "data"
 FIXTURE = DATA / "parser_fixture.jsonl"
 REAL_STYLE = {name: DATA / "real_style" / f"{name}.txt" for name in ("tuning", "held_out", "fresh", "fresh2")}
 #: Sentences copied from public datasets (`tests/language/data/public/README.md`).
-PUBLIC = {f"public_{name}": DATA / "public" / f"{name}.txt" for name in ("tuning", "held_out", "fresh", "fresh2")}
+PUBLIC = {
+    f"public_{name}": DATA / "public" / f"{name}.txt" for name in ("tuning", "held_out", "fresh", "fresh2", "fresh3")
+}
 #: Words before "of" that name a quantity or a framing, so the head is after "of" ("a couple of horses").
 QUANTITY_WORDS = frozenset(
     "couple group bunch pair lot lots number herd flock pile piece pieces slice slices row set handful variety "
@@ -205,7 +208,17 @@ def evaluate_public(backend: str, entries: list[dict]) -> dict:
         "mislabelled goals": (wrong, returned),
     }
     failures = [(e["sentence"], want, got) for e, want, got in rows if want != got]
-    return {"scores": scores, "failures": failures, "ms_per_utterance": 1000 * seconds / len(entries)}
+    by_source: dict[str, list[int]] = {}
+    for entry, want, got in rows:
+        tally = by_source.setdefault(entry["source"].split(":")[0], [0, 0])
+        tally[0] += want == got
+        tally[1] += 1
+    return {
+        "scores": scores,
+        "failures": failures,
+        "ms_per_utterance": 1000 * seconds / len(entries),
+        "by_source": {source: tuple(tally) for source, tally in by_source.items()},
+    }
 
 
 def report_public(name: str, backends: list[str], show_failures: bool) -> None:
@@ -233,6 +246,8 @@ def _print_reports(backends: list[str], evaluate_backend, label: str, show_failu
         parts = [f"{name} {hit}/{n} = {hit / n:.1%}" for name, (hit, n) in report["scores"].items() if n]
         speed = f"; {report['ms_per_utterance']:.2f} ms/utterance" if "ms_per_utterance" in report else ""
         print(f"  {backend}: {label}" + "; ".join(parts) + speed)
+        if len(report.get("by_source", {})) > 1:
+            print("      by source: " + "; ".join(f"{s} {hit}/{n}" for s, (hit, n) in report["by_source"].items()))
         if show_failures:
             for sentence, want, got in report["failures"]:
                 print(f"      {sentence!r}\n          expected {want}\n          got      {got}")
