@@ -1,7 +1,8 @@
 """Narration understanding: tokenizer, relation vocabulary, and the utterance → `Goal` parser."""
 
-from narrated.language.parser import (
-    BACKENDS,
+from narrated.language.parser import BACKENDS, parse, parse_all, parse_goal
+from narrated.language.tokenize import tokenize
+from narrated.language.types import (
     UNSURE,
     MultipleGoalsError,
     NegatedRelationError,
@@ -9,11 +10,7 @@ from narrated.language.parser import (
     ParsedGoal,
     ParseError,
     UnsupportedRelationError,
-    parse,
-    parse_all,
-    parse_goal,
 )
-from narrated.language.tokenize import tokenize
 
 __all__ = [
     "BACKENDS",
