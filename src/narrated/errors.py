@@ -189,8 +189,10 @@ def input_path(name: str, path: str | os.PathLike, kind: str = "any", hint: str 
         raise PathError(f"{flag(name)} {path}: no such {'folder' if kind == 'dir' else 'file'}{tail}")
     if kind == "dir" and not path.is_dir():
         raise PathError(f"{flag(name)} {path} is a file, not a folder{tail}")
-    if kind == "file" and not path.is_file():
+    if kind == "file" and path.is_dir():
         raise PathError(f"{flag(name)} {path} is a folder, not a file{tail}")
+    if kind == "file" and not (path.is_file() or path.is_fifo() or path.is_char_device()):  # a pipe is read as a stream
+        raise PathError(f"{flag(name)} {path} is not a file (a socket or a block device){tail}")
 
 
 def apart(out_name: str, out: str | os.PathLike, in_name: str, source: str | os.PathLike) -> None:

@@ -114,7 +114,51 @@ def _holder(fd: int) -> str:
         text += "; that process has ended but one it started still holds the lock: stop it"
     return text
 
-    return True
+
+#: The longest file name that ext4, XFS, Btrfs, APFS and NTFS allow (bytes).
+NAME_MAX = 255
+
+
+def hidden_name(name: str, label: str, room: int = 0) -> str:
+    """``.<name>.<label>-``: the prefix of a hidden file or folder beside `name`, shortened (its head kept, a hash
+    of the whole name added) so that it and `room` more bytes (a random suffix) fit in `NAME_MAX`: any name the
+    user may give an output (up to 255 bytes) gets a staging folder beside it."""
+    prefix = f".{name}.{label}-"
+    if len(prefix.encode()) + room <= NAME_MAX:
+        return prefix
+    digest = hashlib.sha256(name.encode()).hexdigest()[:12]
+    keep = NAME_MAX - room - len(f"..~{digest}.{label}-".encode())
+    head = name.encode()[:max(keep, 0)].decode(errors="ignore")
+    return f".{head}~{digest}.{label}-"
+
+
+def umask() -> int:
+    """The process's umask (read from /proc where it can be, so that it is never changed, even briefly)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def created_mode(folder: bool = False) -> int:
+    """The mode a new file (0666) or folder (0777) gets under the umask: what staging and temporary names, created
+    0600 / 0700 by `tempfile`, are given before they take their final names."""
+    return (0o777 if folder else 0o666) & ~umask()
+
+
+def _holds_cwd(folder: Path) -> bool:
+    """Whether `folder` is the working folder or one above it (renaming onto it would leave the shell in a
+    deleted folder)."""
+    try:
+        cwd, target = Path.cwd().resolve(), folder.resolve()
+    except OSError:  # the working folder was deleted
+        return False
+    return cwd == target or target in cwd.parents
 
 
 def check_out(out: Path, overwrite: bool, error: type[Exception] = PathError) -> None:
@@ -135,26 +179,55 @@ def _replaceable(out: Path) -> bool:
 
 
 def move_into_place(staging: Path, out: Path, overwrite: bool, error: type[Exception] = PathError) -> None:
-    """Rename the finished folder `staging` onto `out` (checked again); a replaced `out` is deleted after."""
+    """Rename the finished folder `staging` onto `out` (checked again); a replaced `out` is deleted after.
+
+    An `out` that is the working folder (``--out .``) or holds it keeps its own inode: its old entries are moved
+    aside and the new ones moved in (``meta/`` last, so that a reader never sees a dataset before its files),
+    since renaming onto it would leave the user's shell in a deleted folder.
+    """
     check_out(out, overwrite, error)
-    old = None
+    suffix = staging.name.rsplit("-", 1)[-1]
+    old = out.with_name(hidden_name(out.name, "replaced", len(suffix)) + suffix)
+    if out.is_dir() and _holds_cwd(out):
+        _fill_in_place(staging, out, old)
+        return
     if out.is_dir():
-        old = out.with_name(f".{out.name}.replaced-{staging.name.rsplit('-', 1)[-1]}")
         out.rename(old)
+    else:
+        old = None
     staging.rename(out)
     if old is not None:
         shutil.rmtree(old)
 
 
+def _fill_in_place(staging: Path, out: Path, old: Path) -> None:
+    """Replace the entries of folder `out` by those of `staging` (see `move_into_place`)."""
+    entries = list(out.iterdir())
+    if entries:
+        old.mkdir()
+        for entry in entries:
+            entry.rename(old / entry.name)
+    for entry in sorted(staging.iterdir(), key=lambda e: e.name == "meta"):
+        entry.rename(out / entry.name)
+    staging.rmdir()
+    if entries:
+        shutil.rmtree(old)
+
+
 @contextmanager
 def staged_folder(out: Path, overwrite: bool, label: str, error: type[Exception] = PathError) -> Iterator[Path]:
-    """Yield a fresh folder beside `out` (``.<name>.<label>-XXXX``); move it onto `out` if the block succeeds.
+    """Yield a fresh folder beside `out` (``.<name>.<label>-XXXX``, shortened where `out`'s name is long); move it
+    onto `out` if the block succeeds.
 
-    Whatever happens, the staging folder is gone afterwards.
+    `out` is made absolute first (``--out .`` stages beside the working folder, not inside it), and a symbolic
+    link is followed: the folder it leads to is replaced and the link kept. The staging folder gets the mode a
+    new folder gets under the umask (not `tempfile`'s 0700). Whatever happens, it is gone afterwards.
     """
+    out = Path(os.path.realpath(out)) if out.is_symlink() else Path(os.path.abspath(out))
     out.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.{label}-", dir=out.parent))
+    staging = Path(tempfile.mkdtemp(prefix=hidden_name(out.name, label, 8), dir=out.parent))
     try:
+        os.chmod(staging, created_mode(folder=True))
         yield staging
         move_into_place(staging, out, overwrite, error)
     finally:

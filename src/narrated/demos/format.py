@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from narrated.errors import NarratedError
+from narrated.folders import created_mode
 
 #: 2: simulated frames record the robot: ``gripper_state`` (x, y, z of the fingertips in m, finger opening
 #: in rad) and ``gripper_command`` (the teacher's commanded x, y, z and 1.0 closed / 0.0 open).
@@ -79,7 +80,7 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     tmp_path = Path(tmp)
     try:
         yield tmp_path
-        os.chmod(tmp_path, 0o644)  # mkstemp makes 0600 files; datasets are meant to be shared
+        os.chmod(tmp_path, created_mode())  # mkstemp makes 0600 files; a new file follows the umask (0644 at 022)
         os.replace(tmp_path, path)
     finally:
         if tmp_path.exists():
@@ -144,15 +145,25 @@ def box_struct_type():
 
 def read_vtt(path: str | os.PathLike) -> list[Cue]:
     """Read a WebVTT file into cues (via webvtt-py)."""
+    try:
+        text = Path(path).read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError as error:
+        raise DatasetError(f"{path}: not UTF-8 text ({error.reason}); re-save it as UTF-8") from error
+    return parse_vtt(text, str(path))
+
+
+def parse_vtt(text: str, source: str = "narration") -> list[Cue]:
+    """The cues of WebVTT text (a file already read: `read_vtt`, a transcript read from a pipe); `source` names it
+    in messages."""
     import webvtt
 
-    timings = _cue_timing_lines(path)
+    timings = _cue_timing_lines(text, source)
     try:
-        captions = webvtt.read(str(path))
+        captions = webvtt.from_string(text)
     except Exception as error:  # webvtt raises several types for malformed files
-        raise DatasetError(f"{path}: not a readable WebVTT file ({error}); regenerate or re-ingest it") from error
+        raise DatasetError(f"{source}: not a readable WebVTT file ({error}); regenerate or re-ingest it") from error
     if len(captions) != len(timings):  # webvtt-py drops a cue it cannot read without a word
-        raise DatasetError(f"{path}: {len(timings)} cue timing lines but {len(captions)} cues could be read; "
+        raise DatasetError(f"{source}: {len(timings)} cue timing lines but {len(captions)} cues could be read; "
                            "check each cue's text and blank lines, or regenerate / re-ingest it")
     # webvtt-py's *_in_seconds properties round to whole seconds; parse the stamps ourselves.
     return [Cue(parse_timestamp(c.start), parse_timestamp(c.end), " ".join(c.text.split())) for c in captions]
@@ -162,18 +173,14 @@ _STAMP = r"(?:\d+:)?[0-5]\d:[0-5]\d[.,]\d{3}"
 _TIMING = re.compile(rf"^\s*({_STAMP})\s+-->\s+({_STAMP})(?:\s+.*)?$")
 
 
-def _cue_timing_lines(path: str | os.PathLike) -> list[int]:
-    """Line numbers of the cue timing lines of a WebVTT file; a malformed one raises `DatasetError`."""
-    try:
-        text = Path(path).read_text(encoding="utf-8-sig")
-    except UnicodeDecodeError as error:
-        raise DatasetError(f"{path}: not UTF-8 text ({error.reason}); re-save it as UTF-8") from error
+def _cue_timing_lines(text: str, source: str) -> list[int]:
+    """Line numbers of the cue timing lines of WebVTT text; a malformed one raises `DatasetError`."""
     numbers = []
     for number, line in enumerate(text.splitlines(), start=1):
         if "-->" not in line:
             continue
         if not _TIMING.match(line):
-            raise DatasetError(f"{path}:{number}: malformed cue timing {line.strip()!r}; write it as "
+            raise DatasetError(f"{source}:{number}: malformed cue timing {line.strip()!r}; write it as "
                                "HH:MM:SS.mmm --> HH:MM:SS.mmm")
         numbers.append(number)
     return numbers

@@ -22,6 +22,7 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 from rich.console import Console
+from rich.markup import escape
 from tqdm import tqdm
 
 from narrated import __version__
@@ -46,7 +47,7 @@ def run(config: Config) -> None:
     """Generate the dataset and print a summary."""
     summary = generate_dataset(config)
     Console().print(
-        f"[bold]{config.out}[/]: {summary['videos']} videos, {summary['demonstrations']} demonstrations, "
+        f"[bold]{escape(str(config.out))}[/]: {summary['videos']} videos, {summary['demonstrations']} demonstrations, "
         f"{summary['frames']} frames; {summary['success_rate']:.1%} end in the narrated relation "
         f"({summary['failed']} failed, {summary['dropped']} dropped after re-planning, "
         f"{summary['replanned']} re-planned); {summary['skipped']} videos already done"

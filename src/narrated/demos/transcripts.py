@@ -9,7 +9,10 @@ Formats, chosen by the file's suffix:
   present, utterances are cut from them at sentence ends and pauses (`cues_from_words`); otherwise each
   segment is one utterance.
 
-Every reader ends with `validate_cues`, whose errors are one line that says what to fix.
+The file may be a named pipe (``mkfifo``, ``<(...)`` in bash: read as a stream, its format sniffed from its first
+line when its name has no suffix), UTF-8 (with or without a byte-order mark) or UTF-16 / UTF-32 (with or without
+one: sniffed from where the zero bytes fall), at most `MAX_TRANSCRIPT_BYTES` long and, as JSON, nested at most
+`MAX_JSON_DEPTH` deep. Every reader ends with `validate_cues`, whose errors are one line that says what to fix.
 """
 
 from __future__ import annotations
@@ -18,14 +21,22 @@ import json
 import math
 import os
 import re
+import select
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 
 from narrated.config.ingest import DEFAULT_PAUSE
-from narrated.demos.format import Cue, DatasetError, format_timestamp, read_vtt
+from narrated.demos.format import Cue, DatasetError, format_timestamp, parse_vtt
 
 #: Suffixes `read_transcript` understands.
 TRANSCRIPT_SUFFIXES = (".vtt", ".srt", ".json")
+#: The longest transcript read, in bytes: an hour of narration is well under 1 MiB, so more is another file.
+MAX_TRANSCRIPT_BYTES = 16 * 2**20
+#: The deepest JSON nesting read: faster-whisper's shape is 4 levels deep (object, segments, segment, words).
+MAX_JSON_DEPTH = 32
+#: Seconds to wait for a named pipe's writer to send the first bytes (a pipe nobody writes would wait forever).
+PIPE_WAIT_S = 60.0
 
 
 _SENTENCE_END = re.compile(r"[.!?][\"')\]]*$")
@@ -68,15 +79,18 @@ def read_transcript(path: str | os.PathLike, duration: float | None = None, paus
     """
     path = Path(path)
     suffix = path.suffix.lower()
-    if suffix not in TRANSCRIPT_SUFFIXES:
+    stream = _is_stream(path)
+    if suffix not in TRANSCRIPT_SUFFIXES and not stream:
         raise TranscriptError(
             f"{path}: unknown transcript format {suffix or '(no suffix)'!r}; "
             f"give a {', '.join(TRANSCRIPT_SUFFIXES)} file"
         )
     text = read_text(path)
+    if suffix not in TRANSCRIPT_SUFFIXES:  # a pipe such as /dev/fd/63: its first characters say which format
+        suffix = sniff_format(text, str(path))
     if suffix == ".vtt":
         try:
-            cues = read_vtt(path)
+            cues = parse_vtt(text, str(path))
         except DatasetError as error:
             raise TranscriptError(str(error)) from error
     elif suffix == ".srt":
@@ -86,21 +100,117 @@ def read_transcript(path: str | os.PathLike, duration: float | None = None, paus
     return validate_cues(cues, duration=duration, source=str(path))
 
 
-def read_text(path: Path) -> str:
-    """The file's text, decoded as UTF-8 (a byte-order mark is allowed)."""
+def _is_stream(path: Path) -> bool:
+    """Whether `path` is a named pipe or a character device (``/dev/stdin``): read once, as a stream."""
     try:
-        data = path.read_bytes()
+        mode = path.stat().st_mode
+    except OSError:
+        return False
+    return stat.S_ISFIFO(mode) or stat.S_ISCHR(mode)
+
+
+def sniff_format(text: str, source: str = "transcript") -> str:
+    """The suffix of the format `text` is written in (``.vtt``, ``.json``, ``.srt``), from its first characters."""
+    head = text.lstrip()
+    if head.startswith("WEBVTT"):
+        return ".vtt"
+    if head.startswith(("{", "[")):
+        return ".json"
+    if re.match(r"\d+\s*\n\s*\d", head):
+        return ".srt"
+    raise TranscriptError(f"{source}: cannot tell the transcript's format (not WebVTT, SRT or JSON by its first "
+                          "line); give a file named .vtt, .srt or .json")
+
+
+def read_text(path: Path) -> str:
+    """The file's text (a named pipe read as a stream): UTF-8, or UTF-16 / UTF-32 with or without a byte-order mark
+    (`decode_text`), at most `MAX_TRANSCRIPT_BYTES`."""
+    try:
+        data = _read_bytes(path)
     except FileNotFoundError as error:
         raise TranscriptError(f"{path}: no such transcript file; check the --transcript path") from error
+    except IsADirectoryError as error:
+        raise TranscriptError(f"{path} is a folder, not a transcript file; check the --transcript path") from error
     except OSError as error:
         raise TranscriptError(f"{path}: cannot read the transcript ({error.strerror})") from error
+    return decode_text(data, str(path))
+
+
+def _read_bytes(path: Path) -> bytes:
+    """The bytes of a file or a pipe, refused past `MAX_TRANSCRIPT_BYTES`; a pipe's writer is waited for
+    `PIPE_WAIT_S` seconds at most."""
+    too_long = (f"{path}: the transcript is longer than {MAX_TRANSCRIPT_BYTES // 2**20} MiB; an hour of narration "
+                "is under 1 MiB: check that this is the transcript (not a video or an archive)")
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
     try:
-        return data.decode("utf-8-sig")
+        mode = os.fstat(fd).st_mode
+        if stat.S_ISDIR(mode):
+            raise IsADirectoryError(21, "Is a directory", str(path))
+        if stat.S_ISREG(mode) and os.fstat(fd).st_size > MAX_TRANSCRIPT_BYTES:
+            raise TranscriptError(too_long)
+        if stat.S_ISFIFO(mode):
+            poller = select.poll()
+            poller.register(fd, select.POLLIN | select.POLLHUP)
+            if not poller.poll(int(PIPE_WAIT_S * 1000)):
+                raise TranscriptError(f"{path}: a named pipe that nothing wrote to in {PIPE_WAIT_S:g} s; start the "
+                                      "program that writes it, or give a transcript file")
+        os.set_blocking(fd, True)
+        chunks, size = [], 0
+        while chunk := os.read(fd, 1 << 20):
+            chunks.append(chunk)
+            size += len(chunk)
+            if size > MAX_TRANSCRIPT_BYTES:
+                raise TranscriptError(too_long)
+        return b"".join(chunks)
+    finally:
+        os.close(fd)
+
+
+#: Byte-order marks, longest first (UTF-32 LE's begins with UTF-16 LE's).
+_BOMS = ((b"\xef\xbb\xbf", "utf-8-sig"), (b"\xff\xfe\x00\x00", "utf-32"), (b"\x00\x00\xfe\xff", "utf-32"),
+         (b"\xff\xfe", "utf-16"), (b"\xfe\xff", "utf-16"))
+
+
+def decode_text(data: bytes, source: str = "transcript") -> str:
+    """`data` as text: by its byte-order mark; else UTF-16 or UTF-32 if its zero bytes fall where those encodings
+    put them (text mostly in ASCII, as a transcript is); else UTF-8."""
+    codec = next((name for bom, name in _BOMS if data.startswith(bom)), None) or _sniff_wide(data) or "utf-8"
+    try:
+        text = data.decode(codec)
     except UnicodeDecodeError as error:
         line = data[: error.start].count(b"\n") + 1
+        named = "UTF-8" if codec == "utf-8" else codec.upper().replace("-SIG", "")
         raise TranscriptError(
-            f"{path}: not UTF-8 text (byte 0x{data[error.start]:02x} on line {line}); re-save the file as UTF-8"
+            f"{source}: not {named} text (byte 0x{data[error.start]:02x} on line {line}); re-save the file as UTF-8"
         ) from error
+    if "\x00" in text:
+        raise TranscriptError(f"{source}: holds NUL bytes, so it is not a text file (a binary or a damaged file); "
+                              "give the transcript, saved as UTF-8")
+    return text
+
+
+def _sniff_wide(data: bytes) -> str | None:
+    """``utf-32-le`` / ``-be`` or ``utf-16-le`` / ``-be`` when the zero bytes of `data`'s start fall in one of
+    their patterns (mostly-ASCII text: every 2nd or 3 of every 4 bytes zero); None otherwise."""
+    head = data[:4096]
+    if b"\x00" not in head:
+        return None
+
+    def zeros(offset: int, step: int) -> float:
+        column = head[offset::step]
+        return column.count(0) / max(len(column), 1)
+
+    if len(head) >= 4 and len(data) % 4 == 0:
+        if min(zeros(1, 4), zeros(2, 4), zeros(3, 4)) > 0.9:
+            return "utf-32-le"
+        if min(zeros(0, 4), zeros(1, 4), zeros(2, 4)) > 0.9:
+            return "utf-32-be"
+    if len(head) >= 2 and len(data) % 2 == 0:
+        if zeros(1, 2) > 0.6 and zeros(0, 2) < 0.1:
+            return "utf-16-le"
+        if zeros(0, 2) > 0.6 and zeros(1, 2) < 0.1:
+            return "utf-16-be"
+    return None
 
 
 def parse_srt(text: str, source: str = "transcript") -> list[Cue]:
@@ -121,6 +231,10 @@ def parse_srt(text: str, source: str = "transcript") -> list[Cue]:
 
 def parse_word_json(text: str, source: str = "transcript", pause: float = DEFAULT_PAUSE) -> list[Cue]:
     """Cues of a word-timed JSON transcript in faster-whisper's shape (see the module docstring)."""
+    depth = _json_depth(text)
+    if depth > MAX_JSON_DEPTH:
+        raise TranscriptError(f"{source}: JSON nested {depth} levels deep, more than the {MAX_JSON_DEPTH} read; "
+                              "a transcript is 4 deep (segments, words): give faster-whisper's shape")
     try:
         data = json.loads(text)
     except json.JSONDecodeError as error:
@@ -140,6 +254,20 @@ def parse_word_json(text: str, source: str = "transcript", pause: float = DEFAUL
                                       f"{previous.text.strip()!r} at {previous.start:g} s; list words in time order")
         return cues_from_words(words, pause=pause)
     return [_segment_cue(s, source, n) for n, s in enumerate(segments, start=1)]
+
+
+def _json_depth(text: str) -> int:
+    """The deepest nesting of ``[`` / ``{`` in JSON `text` (brackets inside strings not counted); counted before
+    parsing, since Python's parser overflows its stack on very deep input."""
+    depth = deepest = 0
+    for token in re.finditer(r'"(?:[^"\\]|\\.)*"|[\[\]{}]', text):
+        char = token.group()
+        if char in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif char in "]}":
+            depth -= 1
+    return deepest
 
 
 def _number(item: dict, key: str, source: str, what: str) -> float:

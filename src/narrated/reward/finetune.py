@@ -15,6 +15,7 @@ from pathlib import Path
 
 import torch
 from rich.console import Console
+from rich.markup import escape
 
 from narrated.config.finetune import Config
 from narrated.config.relation_training import flat_record
@@ -183,13 +184,14 @@ def _run(config: Config) -> None:
     model, _, demos, history = finetune(config)
     if config.progress_only:
         rows = read_config(config.out)["training"]["progress_rows"]
-        Console().print(f"[bold]{config.out}[/]: the score and threshold of {config.init} with a progress head "
+        Console().print(f"[bold]{escape(str(config.out))}[/]: the score and threshold of {escape(str(config.init))} "
+                        "with a progress head "
                         f"trained on {rows} frames of {demos.segments} segments")
         return
     last = history[-1] if history else {}
     Console().print(
-        f"[bold]{config.out}[/]: fine-tuned ({config.negatives} negatives, "
-        f"{'from ' + str(config.init) if config.init else 'from scratch'}) on {demos.segments} segments "
+        f"[bold]{escape(str(config.out))}[/]: fine-tuned ({config.negatives} negatives, "
+        f"{'from ' + escape(str(config.init)) if config.init else 'from scratch'}) on {demos.segments} segments "
         f"({len(demos.positives)} positive / {len(demos.negatives)} negative frames{_skipped(demos.skipped)}); "
         f"final hinge {last.get('hinge', float('nan')):.3f}, "
         f"pair accuracy {last.get('pair_accuracy', float('nan')):.3f}"

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import torch
 from rich.console import Console
+from rich.markup import escape
 
 from narrated.config.pretrain import Config
 from narrated.config.relation_training import flat_record
@@ -105,7 +106,7 @@ def _run(config: Config) -> None:
     static.save(config.out / "static.npz")
     last = history[-1] if history else {}
     Console().print(
-        f"[bold]{config.out}[/]: pretrained on {len(static)} static images (bias {config.bias}); "
+        f"[bold]{escape(str(config.out))}[/]: pretrained on {len(static)} static images (bias {config.bias}); "
         f"final hinge {last.get('hinge', float('nan')):.3f}, "
         f"pair accuracy {last.get('pair_accuracy', float('nan')):.3f}"
     )

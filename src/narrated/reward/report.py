@@ -52,7 +52,7 @@ def print_tables(rows: list[dict], sweep: list[dict], config, elapsed: float) ->
             table.add_row(f"{row['bias']:.2f} (seed {row['seed']})",
                           *[f"{row[c]:.3f}" if c in row else "-" for c in COLUMNS])
         console.print(table)
-    console.print(f"wall time {elapsed:.0f} s; results in {config.out}")
+    console.print(f"wall time {elapsed:.0f} s; results in {config.out}", markup=False)
 
 
 def write_outputs(out: Path, rows: list[dict], sweep: list[dict], config, elapsed: float) -> None:
