@@ -19,12 +19,15 @@ from narrated.language import (
     NegatedRelationError,
     ParseError,
     UnsupportedRelationError,
+    UnsureParseError,
+    demonstration_goals,
     parse,
     parse_all,
     parse_goal,
 )
 
 PUBLIC = Path(__file__).parent / "data" / "public"
+SOURCES = {"coco", "libero", "calvin", "alfred", "bridge", "flickr30k", "teach", "langtable"}
 
 
 @pytest.mark.parametrize(
@@ -150,27 +153,47 @@ def test_confidence_is_high_where_the_parse_is_plain_and_low_where_it_guesses():
     assert 0.0 < guessed.confidence < 1.0
 
 
-def test_the_ingest_drops_unsure_and_multiple_goals_with_a_note():
+def test_the_ingest_splits_several_goals_and_drops_unsure_ones_with_a_note():
     cues = [
         Cue(0.0, 1.0, "put the red cube in the bowl"),
         Cue(1.0, 2.0, "couple with odd expressions with object in their mouths possibly toothbrushes"),
         Cue(2.0, 3.0, "put the cup in the box and the duck on the book"),
+        Cue(3.0, 4.0, "put the cup in the box and then put it on the book"),
     ]
-    info = VideoInfo(n_frames=30, fps=10.0, width=64, height=48, has_audio=True)
+    info = VideoInfo(n_frames=40, fps=10.0, width=64, height=48, has_audio=True)
     segments = narration_segments(cues, info, k=2)
+    assert len(segments) == 5  # the two-goal utterance is two demonstrations
     assert segments[0]["goal"] == {"subject": "red cube", "relation": "in", "object": "bowl"}
-    assert segments[0]["parse_confidence"] == 1.0
+    assert segments[0]["parse_confidence"] == 1.0 and "goal_of" not in segments[0]
     assert segments[1]["goal"] is None and "unsure parse" in segments[1]["parse_error"]
-    assert segments[2]["goal"] is None and "2 goals" in segments[2]["parse_error"]
+    cup, duck = segments[2], segments[3]
+    assert cup["goal"] == {"subject": "cup", "relation": "in", "object": "box"} and cup["goal_of"] == [1, 2]
+    assert duck["goal"] == {"subject": "duck", "relation": "on", "object": "book"} and duck["goal_of"] == [2, 2]
+    for key in ("utterance", "start_frame", "end_frame", "negative_frames", "positive_frames"):
+        assert cup[key] == duck[key]  # both goals hold at the segment's end, neither at its start
+    moved_twice = segments[4]
+    assert moved_twice["goal"] is None and "2 places" in moved_twice["parse_error"]
 
 
-@pytest.mark.parametrize("name", ["tuning", "held_out", "fresh", "fresh2"])
+def test_demonstration_goals_refuse_guesses_and_one_object_in_two_places():
+    assert [p.goal for p in demonstration_goals("put both the apple and the pear in the basket")] == [
+        Goal("apple", "in", "basket"),
+        Goal("pear", "in", "basket"),
+    ]
+    with pytest.raises(UnsureParseError) as unsure:
+        demonstration_goals("couple with odd expressions with object in their mouths possibly toothbrushes")
+    assert unsure.value.parsed.confidence < UNSURE
+    with pytest.raises(MultipleGoalsError, match="which one holds at the end is not known"):
+        demonstration_goals("place the tea pot on the middle shelf, to the left of the glass container")
+
+
+@pytest.mark.parametrize("name", ["tuning", "held_out", "fresh", "fresh2", "fresh3"])
 def test_public_sets_are_well_formed_and_cite_a_source(name):
     lines = [line for line in (PUBLIC / f"{name}.txt").read_text(encoding="utf-8").splitlines() if line.strip()]
     assert len(lines) >= (150 if name != "fresh2" else 90)
     for line in lines:
         body, _, source = line.rpartition(" @ ")
-        assert body and source.split(":")[0] in {"coco", "libero", "calvin", "alfred", "bridge"}, line
+        assert body and source.split(":")[0] in SOURCES, line
         sentence, _, expectation = body.partition(" | ")
         assert sentence and expectation, line
         if not expectation.startswith("!"):

@@ -44,7 +44,7 @@ from narrated.detect.owl import build_detector
 from narrated.detect.video import detect_dataset
 from narrated.errors import plain_name
 from narrated.folders import check_out, staged_folder
-from narrated.language import UNSURE, ParseError, parse
+from narrated.language import ParseError, demonstration_goals
 
 
 class IngestError(DatasetError):
@@ -261,7 +261,12 @@ def frame_table(vid: str, info: VideoInfo):
 
 
 def narration_segments(cues: list[Cue], info: VideoInfo, k: int) -> list[dict[str, Any]]:
-    """The demonstrations of the narration, each with its parsed goal or the reason it has none."""
+    """The demonstrations of the narration, each with its parsed goal or the reason it has none.
+
+    An utterance with several goals (`narrated.language.demonstration_goals`) gives one demonstration per
+    goal over the same frames, each with ``goal_of: [i, n]``; one the parser is unsure of, or that gives one
+    object two places, gives one demonstration without a goal and the reason in ``parse_error``.
+    """
     segments = []
     for demo in segment(cues, info.n_frames, info.fps, k=k):
         entry: dict[str, Any] = {
@@ -273,19 +278,21 @@ def narration_segments(cues: list[Cue], info: VideoInfo, k: int) -> list[dict[st
             "goal": None,
         }
         try:
-            parsed = parse(demo.utterance)
-        except ParseError as error:  # several goals in one utterance are refused too, with a note
+            goals = demonstration_goals(demo.utterance)
+        except ParseError as error:  # unsure, or one object given two places: a guess would mislabel frames
             entry["parse_error"] = error.reason
-        else:
+            segments.append(entry)
+            continue
+        for number, parsed in enumerate(goals):
             goal = parsed.goal
-            if parsed.confidence < UNSURE:  # a guess would label the demonstration's frames wrongly
-                entry["parse_error"] = (
-                    f"unsure parse ({goal.subject} {goal.relation} {goal.object}, confidence {parsed.confidence:.2f})"
-                )
-            else:
-                entry["goal"] = {"subject": goal.subject, "relation": goal.relation, "object": goal.object}
-                entry["parse_confidence"] = parsed.confidence
-        segments.append(entry)
+            labelled = {
+                **entry,
+                "goal": {"subject": goal.subject, "relation": goal.relation, "object": goal.object},
+                "parse_confidence": parsed.confidence,
+            }
+            if len(goals) > 1:
+                labelled["goal_of"] = [number + 1, len(goals)]
+            segments.append(labelled)
     return segments
 
 

@@ -1,6 +1,6 @@
 """Narration understanding: tokenizer, relation vocabulary, and the utterance → `Goal` parser."""
 
-from narrated.language.parser import BACKENDS, parse, parse_all, parse_goal
+from narrated.language.parser import BACKENDS, demonstration_goals, parse, parse_all, parse_goal
 from narrated.language.tokenize import tokenize
 from narrated.language.types import (
     UNSURE,
@@ -10,6 +10,7 @@ from narrated.language.types import (
     ParsedGoal,
     ParseError,
     UnsupportedRelationError,
+    UnsureParseError,
 )
 
 __all__ = [
@@ -21,6 +22,8 @@ __all__ = [
     "ParseError",
     "ParsedGoal",
     "UnsupportedRelationError",
+    "UnsureParseError",
+    "demonstration_goals",
     "parse",
     "parse_all",
     "parse_goal",

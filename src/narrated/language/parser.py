@@ -41,6 +41,7 @@ from narrated.language.types import (
     ParseError,
     Span,
     UnsupportedRelationError,
+    UnsureParseError,
 )
 
 BACKENDS = PARSER_BACKENDS
@@ -87,6 +88,36 @@ def parse_all(sentence: str, backend: ParserBackend = "rule") -> list[ParsedGoal
     if backend == "auto":
         return _parse_auto(sentence)
     raise ValueError(f"unknown parser backend {backend!r}; choose one of {', '.join(BACKENDS)}")
+
+
+def demonstration_goals(sentence: str, backend: ParserBackend = "rule") -> list[ParsedGoal]:
+    """The goals a demonstration narrated by `sentence` may be labelled with: one per goal it states.
+
+    Several goals label the same frames, one demonstration each ("put the apple and the pear in the
+    basket": at the segment's end both hold, at its start neither), but only when each moves another object;
+    one object given two places ("put the cup in the box, then on the book") is refused, since which of
+    them holds at the end is not known. A goal the parser is unsure of refuses the whole utterance.
+
+    Raises:
+        UnsureParseError: a goal's confidence is below `UNSURE`.
+        MultipleGoalsError: several goals move the same object.
+        ParseError: as `parse_all`.
+    """
+    goals = parse_all(sentence, backend)
+    unsure = [parsed for parsed in goals if parsed.confidence < UNSURE]
+    if unsure:
+        raise UnsureParseError(sentence, unsure[0])
+    subjects = [parsed.goal.subject for parsed in goals]
+    twice = next((subject for subject in subjects if subjects.count(subject) > 1), None)
+    if twice is not None:
+        places = "; ".join(f"{p.goal.relation} {p.goal.object}" for p in goals if p.goal.subject == twice)
+        raise MultipleGoalsError(
+            sentence,
+            tuple(goals),
+            f"it gives the {twice} {subjects.count(twice)} places at once ({places}), so which one holds at the "
+            "end is not known; narrate one placement per utterance",
+        )
+    return goals
 
 
 def parse_goal(sentence: str, backend: ParserBackend = "rule") -> Goal:
@@ -373,7 +404,8 @@ def _goal_readings(text: _Words, readings: list[_Reading]) -> list[_Reading]:
         new_clause = text.clause_start(reading.match.start) != text.clause_start(first.match.start)
         gapped = _gapped_subject(text, previous.obj[1], reading.match.start)
         if gapped is not None:
-            chosen.append(replace(reading, subject=gapped))  # "put the cup in the box and the duck on the book"
+            # "put the cup in the box and the duck on the book": as sure as the goal whose verb it shares
+            chosen.append(replace(reading, subject=gapped, confidence=previous.confidence))
         elif not describes_previous and (new_clause or text.breaks[reading.match.start]):
             chosen.extend(c for c in goals if c.match == reading.match)
     return chosen

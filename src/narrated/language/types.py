@@ -67,12 +67,13 @@ class MultipleGoalsError(ParseError):
         goals: the parses, in the utterance's order.
     """
 
-    def __init__(self, sentence: str, goals: tuple[ParsedGoal, ...]) -> None:
+    def __init__(self, sentence: str, goals: tuple[ParsedGoal, ...], reason: str | None = None) -> None:
         self.goals = goals
         listed = "; ".join(f"{g.goal.subject} {g.goal.relation} {g.goal.object}" for g in goals)
         super().__init__(
             sentence,
-            f"it states {len(goals)} goals at once ({listed}); narrate one placement per utterance, "
+            reason
+            or f"it states {len(goals)} goals at once ({listed}); narrate one placement per utterance, "
             "or split it with parse_all",
         )
 
@@ -111,3 +112,19 @@ class ParsedGoal:
 
 #: Below this confidence a parse is a guess: a pipeline that must not mislabel drops it (and says so).
 UNSURE = 0.6
+
+
+class UnsureParseError(ParseError):
+    """The parser read a goal but is not sure of it (its confidence is below `UNSURE`): a guess that a
+    pipeline must not use as a label.
+
+    Attributes:
+        parsed: the guess.
+    """
+
+    def __init__(self, sentence: str, parsed: ParsedGoal) -> None:
+        self.parsed = parsed
+        goal = parsed.goal
+        super().__init__(
+            sentence, f"unsure parse ({goal.subject} {goal.relation} {goal.object}, confidence {parsed.confidence:.2f})"
+        )
