@@ -15,6 +15,7 @@ import importlib
 import io
 import os
 import re
+import shutil
 import signal
 import sys
 import threading
@@ -34,9 +35,11 @@ from narrated.errors import (
     check_paths,
     deferred_validation,
     flag,
+    mask_secrets,
 )
 from narrated.folders import output_lock
 from narrated.storage import is_remote, local_folder
+from narrated.threads import thread_errors
 
 
 class Command(NamedTuple):
@@ -102,12 +105,13 @@ def main(argv: list[str] | None = None) -> None:
     argv = [a for a in argv if a != "--debug"]
     command = argv[0] if argv and argv[0] in COMMANDS else None
     try:
-        with stop_on_signals():
+        with stop_on_signals(), thread_errors() as background:
             _refuse_empty_paths(argv)
             config, name = _parse(argv, command)
             _prepare(config)
             with _output_locked(config, name):
                 COMMANDS[name].function()(config)
+            background.raise_first()  # e.g. TensorBoard's writer thread on a full disk: the run did not succeed
     except SystemExit as error:
         raise _exit_from(error, command) from None
     except BrokenPipeError:  # our stdout was closed (`narrated ... | head`): stop quietly, as Unix tools do
@@ -121,7 +125,7 @@ def main(argv: list[str] | None = None) -> None:
     except BaseException as error:  # noqa: BLE001  (the boundary: every error leaves here as one line)
         code, message = describe(error)
         if code is None:
-            traceback.print_exc()
+            _print_traceback()
             _fail(command, f"internal error, a bug in narrated (not in your input): {type(error).__name__}: "
                            f"{error}; please report it with the traceback above", 1, debug=False)
         _fail(command, message, code, debug)
@@ -167,7 +171,7 @@ def _parse(argv: list[str], command: str | None):
     configs = {name: importlib.import_module(entry.config).Config for name, entry in COMMANDS.items()}
     captured = io.StringIO()
     try:
-        with contextlib.redirect_stderr(captured), deferred_validation():
+        with contextlib.redirect_stderr(captured), deferred_validation(), _readable_width():
             config = tyro.extras.subcommand_cli_from_dict(
                 configs,
                 args=argv,
@@ -183,6 +187,29 @@ def _parse(argv: list[str], command: str | None):
         if type(config) is config_class:
             return config, name
     raise AssertionError(f"no command takes a {type(config).__name__}")
+
+
+#: The narrowest terminal tyro formats help for: at a width of a few columns its wrapping never ends (an upstream
+#: tyro bug: `COLUMNS=5 narrated generate --help` grew without bound); tyro's own tables assume 40.
+MIN_HELP_WIDTH = 40
+
+
+@contextlib.contextmanager
+def _readable_width() -> Iterator[None]:
+    """Within this block a terminal narrower than `MIN_HELP_WIDTH` (``COLUMNS``, or the real one) reads as that
+    wide, for tyro's help and error boxes; ``COLUMNS`` is put back afterwards."""
+    if shutil.get_terminal_size().columns >= MIN_HELP_WIDTH:
+        yield
+        return
+    previous = os.environ.get("COLUMNS")
+    os.environ["COLUMNS"] = str(MIN_HELP_WIDTH)
+    try:
+        yield
+    finally:
+        if previous is None:
+            os.environ.pop("COLUMNS", None)
+        else:
+            os.environ["COLUMNS"] = previous
 
 
 def _refuse_empty_paths(argv: list[str]) -> None:
@@ -321,9 +348,14 @@ def _line(command: str | None, message: str) -> str:
 
 def _fail(command: str | None, message: str, code: int, debug: bool) -> None:
     if debug:
-        traceback.print_exc()
-    print(_line(command, message), file=sys.stderr)
+        _print_traceback()
+    print(mask_secrets(_line(command, message)), file=sys.stderr)
     raise SystemExit(code) from None
+
+
+def _print_traceback() -> None:
+    """The traceback being handled, on stderr, its secrets masked (a store's URL, its options' values)."""
+    sys.stderr.write(mask_secrets(traceback.format_exc()))
 
 
 def _exit_from(error: SystemExit, command: str | None) -> SystemExit:
@@ -332,10 +364,10 @@ def _exit_from(error: SystemExit, command: str | None) -> SystemExit:
         return error
     message = error.code
     if message.startswith("narrated"):
-        print(_one_line(message), file=sys.stderr)
+        print(mask_secrets(_one_line(message)), file=sys.stderr)
         return SystemExit(2 if ": error: " in message else 1)
     message = message.removeprefix("error: ")
-    print(_line(command, _one_line(message)), file=sys.stderr)
+    print(mask_secrets(_line(command, _one_line(message))), file=sys.stderr)
     return SystemExit(2)
 
 
