@@ -35,7 +35,6 @@ from narrated.errors import (
     check_paths,
     deferred_validation,
     flag,
-    mask_secrets,
 )
 from narrated.folders import output_lock
 from narrated.storage import is_remote, local_folder
@@ -125,7 +124,7 @@ def main(argv: list[str] | None = None) -> None:
     except BaseException as error:  # noqa: BLE001  (the boundary: every error leaves here as one line)
         code, message = describe(error)
         if code is None:
-            _print_traceback()
+            traceback.print_exc()
             _fail(command, f"internal error, a bug in narrated (not in your input): {type(error).__name__}: "
                            f"{error}; please report it with the traceback above", 1, debug=False)
         _fail(command, message, code, debug)
@@ -348,14 +347,9 @@ def _line(command: str | None, message: str) -> str:
 
 def _fail(command: str | None, message: str, code: int, debug: bool) -> None:
     if debug:
-        _print_traceback()
-    print(mask_secrets(_line(command, message)), file=sys.stderr)
+        traceback.print_exc()
+    print(_line(command, message), file=sys.stderr)
     raise SystemExit(code) from None
-
-
-def _print_traceback() -> None:
-    """The traceback being handled, on stderr, its secrets masked (a store's URL, its options' values)."""
-    sys.stderr.write(mask_secrets(traceback.format_exc()))
 
 
 def _exit_from(error: SystemExit, command: str | None) -> SystemExit:
@@ -364,10 +358,10 @@ def _exit_from(error: SystemExit, command: str | None) -> SystemExit:
         return error
     message = error.code
     if message.startswith("narrated"):
-        print(mask_secrets(_one_line(message)), file=sys.stderr)
+        print(_one_line(message), file=sys.stderr)
         return SystemExit(2 if ": error: " in message else 1)
     message = message.removeprefix("error: ")
-    print(mask_secrets(_line(command, _one_line(message))), file=sys.stderr)
+    print(_line(command, _one_line(message)), file=sys.stderr)
     return SystemExit(2)
 
 
