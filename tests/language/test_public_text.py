@@ -148,7 +148,7 @@ def test_a_relation_describing_the_object_is_no_second_goal(sentence):
 
 def test_confidence_is_high_where_the_parse_is_plain_and_low_where_it_guesses():
     assert parse("put the red cube in the bowl").confidence == 1.0
-    guessed = parse("couple with odd expressions with object in their mouths possibly toothbrushes")
+    guessed = parse("a woman with a red umbrella with white dots on a bench")
     assert guessed.confidence < UNSURE
     assert 0.0 < guessed.confidence < 1.0
 
@@ -156,7 +156,7 @@ def test_confidence_is_high_where_the_parse_is_plain_and_low_where_it_guesses():
 def test_the_ingest_splits_several_goals_and_drops_unsure_ones_with_a_note():
     cues = [
         Cue(0.0, 1.0, "put the red cube in the bowl"),
-        Cue(1.0, 2.0, "couple with odd expressions with object in their mouths possibly toothbrushes"),
+        Cue(1.0, 2.0, "a woman with a red umbrella with white dots on a bench"),
         Cue(2.0, 3.0, "put the cup in the box and the duck on the book"),
         Cue(3.0, 4.0, "put the cup in the box and then put it on the book"),
     ]
@@ -181,7 +181,7 @@ def test_demonstration_goals_refuse_guesses_and_one_object_in_two_places():
         Goal("pear", "in", "basket"),
     ]
     with pytest.raises(UnsureParseError) as unsure:
-        demonstration_goals("couple with odd expressions with object in their mouths possibly toothbrushes")
+        demonstration_goals("a woman with a red umbrella with white dots on a bench")
     assert unsure.value.parsed.confidence < UNSURE
     with pytest.raises(MultipleGoalsError, match="which one holds at the end is not known"):
         demonstration_goals("place the tea pot on the middle shelf, to the left of the glass container")

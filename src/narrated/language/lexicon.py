@@ -54,7 +54,13 @@ sink sank sunk; float; glide; tilt; scoot; wiggle; rearrange; pack; unpack; remo
 walk; open; close; rinse; wash; clean; wipe; slice; cut; chop; cook; heat; cool; chill; grasp; find found; pull;
 chuck; knock; pour; empty; stir; reach; approach; head; step; face; proceed; press; release; collect; gather;
 clear; tidy; organize; organise; spin; seize; retrieve; hop; wander; follow; use; help; thank; mind; ensure; check;
-examine
+examine;
+run ran running; fly flew flown flies flying; jump; play; ride rode ridden; swim swam swum swimming; sleep slept;
+relax; wait; talk; chat chatting chatted; smile; laugh; sing sang sung; eat ate eaten; read; wear wore worn; crawl;
+climb; dance; pose; kneel knelt; lounge; nap napping napped; graze; roam; perform; stroll; hike; hug hugging hugged;
+kiss; feed fed; gaze; stare; sunbathe; splash; dig digging dug; prepare; serve; admire; enjoy; travel; drive drove
+driven; spread; stretch; peek; peer; glance; await; greet; listen; speak spoke spoken; pause; linger; huddle;
+cuddle; lick; chew; bite bit bitten; sniff; lit
 """
 _VERB_BASES = [entry.split() for entry in _VERB_TABLE.replace("\n", " ").split(";") if entry.strip()]
 
@@ -84,6 +90,7 @@ DISFLUENCIES: frozenset[str] = _words("um umm uh uhh uhm er erm ah hmm mm mhm")
 ADVERBS: frozenset[str] = _words(
     "okay ok so alright well yeah yes and then next now finally first firstly lastly also just again please "
     "gently carefully slowly quickly simply really actually basically sure not already still once all way "
+    "possibly probably maybe perhaps "
     "quietly safely firmly nicely properly loosely tightly securely upright partly partially slightly "
     "diagonally vertically horizontally directly immediately "
     "exactly directly neatly softly lightly right to up down away back about but or nor if when while after "
@@ -95,7 +102,7 @@ ADVERBS: frozenset[str] = _words(
 #: ("this time, I put the cup ...").
 ABSTRACT_NOUNS: frozenset[str] = _words(
     "time thing things step moment way turn demo demonstration part task round one bit sure idea goal plan "
-    "example minute second"
+    "example minute second both same others"
 )
 
 #: Every closed-class word.
@@ -108,7 +115,8 @@ NOUN_DETERMINERS: frozenset[str] = _words("the a an my your our his their its an
 #: Verbs that are also household nouns; inside a noun phrase they are nouns ("the toilet paper roll",
 #: "the toy sink", "the tv stand").
 NOUN_VERBS: frozenset[str] = _words(
-    "sink roll stand watch hand end set stack rest slide pack lift store drop tip head face cut hold slice"
+    "sink roll stand watch hand end set stack rest slide pack lift store drop tip head face cut hold slice "
+    "park stick step swing ride play walk run jump fly dance float return"
 )
 
 #: Words that name a place in the scene on their own ("on the left") and modify a noun before one ("on
@@ -175,20 +183,28 @@ TRAVEL_VERBS = TRAVEL_VERBS | _words("go goes going went gone")
 PERSON_NOUNS: frozenset[str] = _words(
     "man men woman women person people girl girls boy boys child children kid kids lady ladies guy guys baby "
     "player players couple family mother father son daughter cook chef skier surfer skateboarder rider "
-    "someone he she they i you we"
+    "someone he she they i you we adult adults teen teens teenager teenagers toddler toddlers worker workers "
+    "officer officers policeman student students gentleman gentlemen friend friends pedestrian pedestrians "
+    "athlete athletes musician musicians tourist tourists spectator spectators crowd dancer dancers swimmer "
+    "swimmers biker bikers cyclist cyclists waiter waiters waitress waitresses"
 )
 
 #: Nouns a relation may name that are no object in the scene: "on a sunny day", "in all directions",
 #: "on display".
 NON_OBJECT_NOUNS: frozenset[str] = _words(
     "day days evening night morning afternoon manner direction directions display action way time distance "
-    "background foreground half angle"
+    "background foreground half angle line row"
 )
+
+#: Telephones: a person "on the phone" is calling, not standing on it.
+PHONES: frozenset[str] = _words("phone phones cellphone telephone cell")
 
 #: Clothes: a person "in an orange shirt" wears it.
 CLOTHES: frozenset[str] = _words(
     "shirt shirts suit suits dress dresses jacket coat uniform uniforms clothes clothing outfit costume jeans "
-    "pants sweater hoodie"
+    "pants sweater hoodie hat hats cap caps wetsuit shorts skirt top tops vest vests helmet helmets apron "
+    "gear attire socks boots shoes gloves scarf blouse swimsuit bikini robe robes pajamas sweatshirt tuxedo "
+    "sunglasses glasses mask overalls trunks leggings tank dresses gown jersey jerseys raincoat raincoats"
 )
 
 #: Parts of an object that name a place on it: "on the left edge of the table" puts a thing on the table,
@@ -196,6 +212,20 @@ CLOTHES: frozenset[str] = _words(
 REGION_NOUNS: frozenset[str] = _words(
     "corner corners edge edges side sides center centre middle part section end top bottom front back surface"
 )
+
+#: Surfaces: a region of one named with "in" is still on it ("in the back corner of the table" → on table),
+#: while a region of anything else keeps "in" ("in the back of the van" → in van).
+SURFACE_NOUNS: frozenset[str] = _words(
+    "table tables tabletop counter counters countertop desk floor ground shelf shelves stove stovetop board "
+    "bench bed platform surface top"
+)
+
+#: Plural nouns that do not end in -s: "the people stand on the dock" (a verb follows them).
+IRREGULAR_PLURALS: frozenset[str] = _words("people men women children feet geese mice teeth police cattle")
+
+#: Condition tags some datasets append to an instruction (BridgeData V2: "put pear in bowl cardboardfence");
+#: at the end of an utterance they are no words of it.
+TRAILING_TAGS: tuple[tuple[str, ...], ...] = (("cardboardfence",), ("cardboard", "fence"), ("distractors",))
 
 #: Nouns that frame a scene rather than being in it: "a view of a statue ...", "an image shows a cup ...".
 FRAMING_NOUNS: frozenset[str] = _words(

@@ -170,6 +170,9 @@ class _Words:
         self.tokens = tokenize(sentence)
         punctuated = clause_breaks(sentence)
         kept = [(i, t) for i, t in enumerate(self.tokens) if t not in lexicon.DISFLUENCIES]
+        for tag in lexicon.TRAILING_TAGS:
+            if len(kept) > len(tag) and tuple(t for _, t in kept[-len(tag) :]) == tag:
+                kept = kept[: -len(tag)]
         self.index = [i for i, _ in kept]
         self.words = [t for _, t in kept]
         self.breaks = [k > 0 and any(punctuated[self.index[k - 1] + 1 : i + 1]) for k, (i, _) in enumerate(kept)]
@@ -231,12 +234,16 @@ def _is_content(words: list[str], i: int, np_started: bool) -> bool:
         return opened and i + 1 < len(words) and _is_content(words, i + 1, np_started=True)
     if word in lexicon.NOUN_VERBS:
         # "the sink", "the toilet paper roll"; but a plural before it is its subject ("the cups stand ...").
-        plural_before = np_started and previous.endswith("s") and not previous.endswith("ss")
+        plural = (previous.endswith("s") and not previous.endswith("ss")) or previous in lexicon.IRREGULAR_PLURALS
+        plural_before = np_started and plural
         return opened and not plural_before
     # "the sink", "a slice", "the clean plate", "2 slices": a verb form no verb would follow.
     verb_form = word in lexicon.VERBS and word not in lexicon.AUXILIARIES
     return verb_form and (
-        previous in lexicon.NOUN_DETERMINERS or previous in lexicon.NUMBERS or previous.isdigit() or due
+        previous in lexicon.NOUN_DETERMINERS
+        or (previous in lexicon.NUMBERS and previous != "couple")  # "2 slices", but "a couple sits"
+        or previous.isdigit()
+        or due
     )
 
 
@@ -394,6 +401,7 @@ def _goal_readings(text: _Words, readings: list[_Reading]) -> list[_Reading]:
         ]
     if not goals:
         return []
+    goals = _moved_on(text, goals)
     first = goals[0]
     chosen = [reading for reading in goals if reading.match == first.match]
     for reading in goals:
@@ -409,6 +417,31 @@ def _goal_readings(text: _Words, readings: list[_Reading]) -> list[_Reading]:
         elif not describes_previous and (new_clause or text.breaks[reading.match.start]):
             chosen.extend(c for c in goals if c.match == reading.match)
     return chosen
+
+
+def _moved_on(text: _Words, goals: list[_Reading]) -> list[_Reading]:
+    """The goals without those that say where a thing is fetched from before a later clause places it: in
+    "get the mug on the table and place it on the shelf" the table is where the mug was. A first clause
+    that places it ("put the cup in the box, then put it on the book") stays a goal."""
+    words = text.words
+
+    def places(start: int, stop: int) -> bool:
+        return any(word in lexicon.PLACEMENT_VERBS for word in words[start:stop])
+
+    kept = []
+    for number, reading in enumerate(goals):
+        clause = text.clause_start(reading.match.start)
+        later = [
+            other
+            for other in goals[number + 1 :]
+            if other.subject == reading.subject and text.clause_start(other.match.start) > clause
+        ]
+        if later and not places(clause, reading.match.start):
+            other_clause = text.clause_start(later[0].match.start)
+            if places(other_clause, later[0].match.start):
+                continue
+        kept.append(reading)
+    return kept or goals
 
 
 def _gapped_subject(text: _Words, start: int, relation_start: int) -> tuple[int, int] | None:
@@ -436,6 +469,8 @@ def _names_objects(text: _Words, reading: _Reading) -> bool:
     if object_head in lexicon.REGION_NOUNS and reading.match.relation in ("on", "in"):
         # "on the far edge", "in the back corner": a place with no object named; but "the stove top"
         return not all(w in lexicon.POSITION_WORDS or w in {"near", "hand"} for w in placed)
+    if reading.match.relation == "on" and object_head in lexicon.PHONES and wearer & lexicon.PERSON_NOUNS:
+        return False  # "a man talking on the phone"
     return not (reading.match.relation == "in" and object_head in lexicon.CLOTHES and wearer & lexicon.PERSON_NOUNS)
 
 
@@ -473,8 +508,10 @@ def _subject_relation_object(text: _Words, match: RelationMatch, following: int)
         obj, confidence = referent, confidence * 0.8
     if match.relation in ("on", "in"):
         owner = _region_owner(text, obj)
-        if owner is not None:
-            obj, match = owner, replace(match, relation="on", name="on")
+        if owner is not None and (match.relation == "on" or words[owner[1] - 1] in lexicon.SURFACE_NOUNS):
+            obj, match = owner, replace(match, relation="on", name="on")  # "in the back corner of the table"
+        elif owner is not None:
+            obj = owner  # "in the back of the van", "in the middle of the room"
     if isinstance(subject, str):
         # "into the bowl goes the orange": the subject comes after the object.
         fronted = all(word in lexicon.ADVERBS for word in words[: match.start])
@@ -482,12 +519,55 @@ def _subject_relation_object(text: _Words, match: RelationMatch, following: int)
         if isinstance(after, str):
             return f"{name!r}: nothing before it names the object that moves"
         return [_Reading(after, match, obj, confidence * 0.9)]
+    held = _held_with(text, match, obj)
+    if held is not None:
+        return [_Reading(held, match, obj, confidence * 0.9)]  # "a cat with a mouse in its mouth": a scene
     subjects = _coordinated(text, subject[:2], match.start)
     # Other noun phrases between the subject and its relation make the subject a guess ("couple with odd
     # expressions with object in their mouths").
     between = _noun_phrases(text, max(subjects[-1][1], text.clause_start(match.start)), match.start)
     confidence *= 0.7 ** len(between)
-    return [_Reading(span, match, obj, confidence) for span in subjects]
+    objects = [obj, *_joined_objects(text, obj, following)]
+    return [_Reading(span, match, thing, confidence) for span in subjects for thing in objects]
+
+
+#: Possessives that make the object a part of the thing named before ("in its mouth", "on his lap").
+_POSSESSIVES = frozenset({"its", "his", "her", "their", "my", "your", "our"})
+
+
+def _held_with(text: _Words, match: RelationMatch, obj: tuple[int, int]) -> tuple[int, int] | None:
+    """Y of "X with Y <relation> its Z": the relation places Y on a part of X, so Y is what it locates."""
+    words = text.words
+    if obj[0] == 0 or words[obj[0] - 1] not in _POSSESSIVES:
+        return None
+    phrases = [p for p in _noun_phrases(text, text.clause_start(match.start), match.start) if p[1] == match.start]
+    if not phrases:
+        return None
+    before = phrases[-1][0] - 1
+    while before >= 0 and (words[before] in lexicon.DETERMINERS or words[before] in lexicon.NUMBERS):
+        before -= 1
+    return phrases[-1] if before > 0 and words[before] == "with" else None
+
+
+def _joined_objects(text: _Words, obj: tuple[int, int], following: int) -> list[tuple[int, int]]:
+    """Objects joined by a bare "and" to the one after a command's relation, ending its clause: "place the toy
+    on the cloth and fork" → cloth, fork (not "... on the cloth and the duck on the book", a second goal, nor
+    "... in the bowl and the pear", which may be the pear's goal too)."""
+    words = text.words
+    first = next((w for w in words if w not in lexicon.ADVERBS), "")
+    if first not in lexicon.BASE_VERBS or first not in lexicon.VERBS:
+        return []  # a description: "a cat on a couch and a dog" names no second place
+    joined, end = [], obj[1]
+    while end < following and words[end] == "and" and not text.breaks[end]:
+        nxt = _first_noun_phrase(words, end + 1, following, strict=True)
+        if isinstance(nxt, str) or nxt[0] != end + 1:
+            break  # "... in the bowl and the pear" may be the pear's goal too: not read
+        rest = words[nxt[1] : nxt[1] + 1]
+        if nxt[1] < len(words) and not text.breaks[nxt[1]] and rest[0] not in lexicon.CLAUSE_LINKS:
+            break  # something goes on after it: a verb, a relation ("and the duck on the book")
+        joined.append(nxt)
+        end = nxt[1]
+    return joined
 
 
 def _region_owner(text: _Words, obj: tuple[int, int]) -> tuple[int, int] | None:
@@ -498,6 +578,9 @@ def _region_owner(text: _Words, obj: tuple[int, int]) -> tuple[int, int] | None:
     if "of" in phrase:
         k = obj[0] + phrase.index("of")
         return (k + 1, obj[1]) if words[k - 1] in lexicon.REGION_NOUNS else None
+    if all(word in lexicon.POSITION_WORDS for word in phrase) and words[obj[1] : obj[1] + 1] == ["of"]:
+        owner = _first_noun_phrase(words, obj[1] + 1, len(words), strict=True)  # "the bottom left of the table"
+        return owner if isinstance(owner, tuple) else None
     if phrase[-1] not in lexicon.REGION_NOUNS:
         return None
     if "'s" in phrase:
@@ -638,6 +721,11 @@ def _background(text: _Words, reading: _Reading) -> str | None:
     match = reading.match
     if _clause_verb_is_elsewhere(text, match):
         return "elsewhere"
+    before = match.start - 1
+    while before >= 0 and text.words[before] in lexicon.DETERMINERS:
+        before -= 1
+    if before >= 0 and text.words[before] == "from":
+        return "elsewhere"  # "slide the towel from the left side of the counter to the right"
     if match.name in {"outside", "away from"}:
         return "source"
     words = text.words
@@ -736,20 +824,33 @@ _FILLED = {
 }
 
 
+_FILL_VERBS = frozenset({"fill", "fills", "refill", "refills"})
+
+
 def _filled(text: _Words) -> list[_Reading]:
     """ "a vase filled with flowers", "a bowl full of food", "a plate loaded with broccoli and cauliflower":
     read only when the sentence names no other relation ("a dessert topped with cream sits on a table")."""
     words = text.words
-    for i in range(1, len(words) - 1):
+    for i in range(len(words) - 1):
+        if words[i] in _FILL_VERBS:  # "fill the bowl with water"
+            container = _first_noun_phrase(words, i + 1, len(words), strict=True)
+            if isinstance(container, str) or words[container[1] : container[1] + 1] != ["with"]:
+                continue
+            contents = _first_noun_phrase(words, container[1] + 1, len(words), strict=True)
+            if isinstance(contents, str):
+                continue
+            match = RelationMatch(container[1], container[1] + 1, "in", "in")
+            return [_Reading(span, match, container, 0.9) for span in _coordinated(text, contents, len(words))]
         relation = _FILLED.get((words[i], words[i + 1]))
-        if relation is None:
+        if relation is None or i == 0:
             continue
-        container = _first_noun_phrase(words, 0, i, strict=False)
+        # The container is the thing right before ("a woman holding a tray full of drinks" → the tray).
+        before = [p for p in _noun_phrases(text, 0, i) if p[1] <= i]
         contents = _first_noun_phrase(words, i + 2, len(words), strict=True)
-        if isinstance(container, str) or isinstance(contents, str):
+        if not before or words[before[-1][1] - 1] in lexicon.PERSON_NOUNS or isinstance(contents, str):
             continue
         match = RelationMatch(i, i + 2, relation, relation)
-        return [_Reading(span, match, container, 0.9) for span in _coordinated(text, contents, len(words))]
+        return [_Reading(span, match, before[-1], 0.9) for span in _coordinated(text, contents, len(words))]
     return []
 
 

@@ -65,7 +65,6 @@ SUPPORTED_PHRASES: dict[str, str] = {
             "in back of",
             "at the back of",
             "to the back of",
-            "in the back of",
             "at the rear of",
             "to the rear of",
             "round the back of",
@@ -112,7 +111,8 @@ UNSUPPORTED_PHRASES: dict[str, str] = {
     },
     **{p: "on the side of" for p in ("on the side of", "at the side of", "to the side of")},
     **{p: "near" for p in ("near", "near to", "nearby", "close to", "close by", "closer to", "right by")},
-    **{p: "between" for p in ("between", "in between", "in the middle of", "among", "amongst")},
+    # "in the middle of the room" is a region of the room (in it), so only these name "between":
+    **{p: "between" for p in ("between", "in between", "among", "amongst")},
     **{
         p: "opposite"
         for p in (
