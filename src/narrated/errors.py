@@ -15,6 +15,7 @@ from __future__ import annotations
 import contextvars
 import functools
 import math
+import numbers
 import os
 import re
 import types
@@ -79,13 +80,17 @@ def validate_on_init(config) -> None:
         config.validate()
 
 
+_ARGUMENT_NAMES = contextvars.ContextVar("narrated_argument_names", default=False)
+
+
 def flag(name: str) -> str:
-    """The command-line spelling of a config field: ``image_size`` -> ``--image-size``."""
-    return "--" + name.replace("_", "-")
+    """The command-line spelling of a config field: ``image_size`` -> ``--image-size`` (inside `check_arguments`:
+    the Python argument's own name, ``image_size``)."""
+    return name if _ARGUMENT_NAMES.get() else "--" + name.replace("_", "-")
 
 
 def _number(name: str, value: Any, integer: bool) -> float:
-    kinds = (int,) if integer else (int, float)
+    kinds = numbers.Integral if integer else numbers.Real  # numpy's scalars too (the API gets them)
     if isinstance(value, bool) or not isinstance(value, kinds):
         kind = "an integer" if integer else "a number"
         raise ConfigError(f"{flag(name)} must be {kind}, got {value!r}")
@@ -245,7 +250,7 @@ FIELD_RULES: dict[str, tuple[str, Any]] = {
     **{name: ("min", 0) for name in (
         "seed", "eval_every", "curve_every", "checkpoint_every", "learning_starts", "narrated_negatives",
         "later_negatives", "ablation_seeds", "sweep_seeds", "reference_negatives", "any_negatives",
-        "mined_negatives", "progress_epochs", "progress_negatives", "rollouts")},
+        "mined_negatives", "progress_epochs", "progress_negatives", "rollouts", "n_frames")},
     "images": ("min", 2),
     "per_relation": ("min", 2),
     **{name: ("pos", None) for name in ("fps", "learning_rate", "lr", "margin", "pause")},
@@ -328,6 +333,8 @@ COUNT_LIMITS: dict[str, CountLimit] = {
     "any_negatives": CountLimit(1000, _NEGATIVES),
     "mined_negatives": CountLimit(1000, _NEGATIVES),
     "progress_negatives": CountLimit(1000, _NEGATIVES),
+    "n_frames": CountLimit(10_000_000, "frames of one video, over 46 hours at 60 fps; a larger count is a damaged "
+                                       "record or a typo"),
     "ablation_seeds": CountLimit(100, "each seed is a whole training run"),
 }
 
@@ -340,15 +347,38 @@ def check_fields(config: Any) -> None:
     choices = _literal_fields(type(config))
     for field in dataclasses.fields(config):
         rule = FIELD_RULES.get(field.name)
-        value = getattr(config, field.name)
         if rule is None and field.name in choices:
             rule = ("literal", choices[field.name])
-        if rule is None or value is None:
-            continue
-        _apply(field.name, value, *rule)
-        limit = COUNT_LIMITS.get(field.name)
-        if limit is not None and isinstance(value, int) and value > limit.most:
-            raise ConfigError(f"{flag(field.name)} must be at most {limit.most}, got {value}; {limit.why}")
+        check_value(field.name, getattr(config, field.name), rule)
+
+
+def check_value(name: str, value: Any, rule: tuple[str, Any] | None = None, limit_of: str | None = None) -> None:
+    """Check one value by `rule` (default: `FIELD_RULES`'s rule of `name`) and by `COUNT_LIMITS`'s bound of
+    `limit_of` (default `name`); None passes (an unset optional)."""
+    rule = FIELD_RULES.get(name) if rule is None else rule
+    if rule is None or value is None:
+        return
+    _apply(name, value, *rule)
+    limit = COUNT_LIMITS.get(limit_of or name)
+    if limit is not None and isinstance(value, numbers.Integral) and value > limit.most:
+        raise ConfigError(f"{flag(name)} must be at most {limit.most}, got {value}; {limit.why}")
+
+
+def check_arguments(rules_of: Mapping[str, str] | None = None, **values: Any) -> None:
+    """Check Python API arguments by the rules the CLI checks its flags with (`FIELD_RULES`, `COUNT_LIMITS`), so
+    a function and its command refuse the same values; messages name the argument (``shaping_scale must be a
+    finite number, got nan``). `rules_of` maps an argument to the field whose rules it follows (``{"obs_mode":
+    "obs"}``)."""
+    token = _ARGUMENT_NAMES.set(True)
+    try:
+        for name, value in values.items():
+            field = (rules_of or {}).get(name, name)
+            rule = FIELD_RULES.get(field)
+            if rule is None:
+                raise ValueError(f"no rule for argument {name!r} in narrated.errors.FIELD_RULES")
+            check_value(name, value, rule, limit_of=field)
+    finally:
+        _ARGUMENT_NAMES.reset(token)
 
 
 @functools.cache

@@ -224,7 +224,7 @@ def test_env_refuses_non_finite_relation_weights(weights):
 def test_env_refuses_no_synthesis_samples():
     from narrated.policy.envs.place import PlaceObjectEnv
 
-    with pytest.raises(ValueError, match="synthesis_samples must be an integer >= 1"):
+    with pytest.raises(ValueError, match="synthesis_samples must be at least 1, got 0"):
         PlaceObjectEnv(synthesis_samples=0)
 
 

@@ -5,11 +5,14 @@ into a run trained with other settings, the Python API's argument checks, and wh
 from __future__ import annotations
 
 import errno
+import math
 import os
+import re
 import subprocess
 import sys
 import threading
 
+import numpy as np
 import pytest
 from reliability_harness import assert_one_line_error
 
@@ -52,3 +55,90 @@ def test_the_width_guard_gives_columns_back(monkeypatch, capsys):
         main(["export", "--help"])
     assert stopped.value.code == 0 and "--out" in capsys.readouterr().out
     assert os.environ["COLUMNS"] == "5"  # an in-process caller's environment is left as it was
+
+
+# ------------------------------------------------------------------ the Python API checks like the CLI (item 11)
+
+class _NotAProvider:
+    shaping_scale = 1.0
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"reward": 5}, "reward must be one of 'oracle', 'learned', 'learned-dense' or a RewardProvider"),
+    ({"reward": _NotAProvider()}, "or a RewardProvider (with goal() and success()"),
+    ({"reward": "learnt"}, "reward must be one of oracle, learned, learned-dense; got 'learnt'"),
+    ({"shaping_scale": math.nan}, "shaping_scale must be a finite number, got nan"),
+    ({"shaping_scale": -2.0}, "shaping_scale must be at least 0"),
+    ({"progress_scale": math.inf}, "progress_scale must be a finite number"),
+    ({"shaped": "false"}, "shaped must be True or False, got 'false'"),
+    ({"shaped": 0}, "shaped must be True or False, got 0"),
+    ({"synthesis_samples": 10**9}, "synthesis_samples must be at most 100000, got 1000000000"),
+    ({"synthesis_samples": 2.5}, "synthesis_samples must be an integer"),
+    ({"obs_mode": "lidar"}, "obs_mode must be one of object, rgb; got 'lidar'"),
+    ({"split": "test"}, "split must be one of seen, unseen"),
+    ({"render_mode": "human"}, "render_mode must be None or 'rgb_array'"),
+    ({"box_source": "lidar"}, "box_source must be one of projected, render"),
+], ids=lambda value: value if isinstance(value, str) and len(value) < 20 else None)
+def test_env_arguments_are_checked_by_the_cli_rules_naming_the_argument(kwargs, message):
+    from narrated.errors import NarratedError
+    from narrated.policy.envs.place import PlaceObjectEnv
+
+    with pytest.raises(ValueError, match=re.escape(message)) as raised:
+        PlaceObjectEnv(**kwargs)
+    assert isinstance(raised.value, NarratedError) and "\n" not in str(raised.value)
+
+
+def test_the_env_and_the_cli_refuse_a_value_by_one_rule(cli):
+    from narrated.policy.envs.place import PlaceObjectEnv
+
+    with pytest.raises(ValueError) as raised:
+        PlaceObjectEnv(synthesis_samples=10**9)
+    outcome = cli(["train-policy", "--synthesis-samples", str(10**9), "--output", "pol"])
+    as_flag = str(raised.value).replace("synthesis_samples", "--synthesis-samples")
+    assert_one_line_error(outcome, "train-policy", 2, as_flag)
+
+
+def test_a_closed_env_says_so():
+    from gymnasium.error import ClosedEnvironmentError
+
+    from narrated.policy.envs.place import PlaceObjectEnv
+
+    env = PlaceObjectEnv()
+    env.reset(seed=0)
+    env.close()
+    env.close()  # twice is fine, as gymnasium's envs
+    for call in (lambda: env.step(0), lambda: env.reset(seed=1)):
+        with pytest.raises(ClosedEnvironmentError, match=r"on a closed env: .*make a new env"):
+            call()
+
+
+def test_synthesis_samples_beyond_the_bound_are_refused_before_drawing():
+    from narrated.policy.synthesis import GoalSynthesizer
+
+    with pytest.raises(ValueError, match="samples must be at most 100000, got 1000000000"):
+        GoalSynthesizer(scorer=None, samples=10**9)
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"n_frames": 10**12, "fps": 10.0}, "n_frames must be at most 10000000, got 1000000000000"),
+    ({"n_frames": -1, "fps": 10.0}, "n_frames must be at least 0"),
+    ({"n_frames": 10, "fps": 0.0}, "fps must be greater than 0"),
+    ({"n_frames": 10, "fps": 10.0, "k": 0}, "k must be at least 1"),
+    ({"n_frames": 10, "fps": math.nan}, "fps must be a finite number"),
+])
+def test_segment_refuses_sizes_before_allocating(kwargs, message):
+    from narrated.demos.segment import segment
+
+    with pytest.raises(ValueError, match=re.escape(message)):
+        segment([], **kwargs)
+    assert segment([], n_frames=np.int64(4), fps=np.float32(2.0)) == []  # numpy scalars are numbers too
+
+
+def test_an_unknown_video_id_is_named_as_unknown(tiny_dataset):
+    from narrated.demos.dataset import NVDDataset
+    from narrated.demos.format import DatasetError
+
+    data = NVDDataset(tiny_dataset)
+    for call in (data.read_frames, data.narration, data.video_path, data.episode):
+        with pytest.raises(DatasetError, match=rf"no video 'nope' in .*; it has {data.video_ids[0]}"):
+            call("nope")

@@ -115,9 +115,11 @@ class NVDDataset:
         for episode in self.episodes:
             if episode["video_id"] == video_id:
                 return episode
-        raise KeyError(f"no video {video_id!r} in {self.root}; it has {', '.join(self.video_ids)}")
+        known = ", ".join(self.video_ids[:5]) + (f" ... ({len(self.video_ids)} videos)" if len(self) > 5 else "")
+        raise DatasetError(f"no video {video_id!r} in {self.root}; it has {known}")
 
     def video_path(self, video_id: str) -> Path:
+        self.episode(video_id)  # an unknown id is named as one, not as a missing (or damaged) mp4
         return self._member("videos", f"{plain_name(video_id, 'video id')}.mp4")
 
     def duration(self, video_id: str) -> float | None:
@@ -133,6 +135,7 @@ class NVDDataset:
         """
         from narrated.demos.transcripts import validate_cues
 
+        self.episode(video_id)
         path = self._member("narration", f"{plain_name(video_id, 'video id')}.vtt")
         return validate_cues(read_vtt(path), duration=self.duration(video_id), source=str(path))
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from narrated.demos.format import Cue
+from narrated.errors import check_arguments
 from narrated.language.tokenize import tokenize
 
 
@@ -61,10 +62,10 @@ def segment(cues: list[Cue], n_frames: int, fps: float, k: int = 3) -> list[Segm
         The demonstrations in time order; utterances that end up with no frame are left out.
 
     Raises:
-        ValueError: `n_frames` negative, `fps` not positive, or `k` below 1.
+        narrated.errors.ConfigError: (a `ValueError`) `n_frames` negative or above its bound (refused before a
+            list per frame is allocated), `fps` not positive, or `k` below 1, named as the argument.
     """
-    if n_frames < 0 or fps <= 0 or k < 1:
-        raise ValueError(f"segment needs n_frames >= 0, fps > 0 and k >= 1, got {n_frames}, {fps}, {k}")
+    check_arguments(n_frames=n_frames, fps=fps, k=k)
     ordered = sorted(cues, key=lambda cue: (cue.start, cue.end))
     owner = _frame_owners(ordered, n_frames, fps)
     groups: list[list[int]] = []  # indices into `ordered`, one list per demonstration

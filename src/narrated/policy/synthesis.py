@@ -30,6 +30,7 @@ import math
 
 import numpy as np
 
+from narrated.errors import check_arguments
 from narrated.seeds import SYNTHESIS_STREAM
 from narrated.sim.placement import disc_xy, footprint_corners, outside_footprint, over_top_xy
 
@@ -55,6 +56,7 @@ class GoalSynthesizer:
                  cache_size: int = 4096, select: str = "consensus", directional_radius: float = 0.16) -> None:
         if select not in SELECTIONS:
             raise ValueError(f"select must be one of {SELECTIONS}, got {select!r}")
+        check_arguments({"samples": "synthesis_samples"}, samples=samples)  # refused before anything is drawn
         self.scorer, self.samples, self.radius, self.render_size = scorer, samples, radius, render_size
         self.select, self.directional_radius = select, directional_radius
         self.cache_size = cache_size

@@ -31,6 +31,7 @@ import numpy as np
 from gymnasium import spaces
 
 from narrated.goals import RELATIONS
+from narrated.policy.envs.arguments import BOX_SOURCES, check_env_arguments, check_open  # noqa: F401
 from narrated.policy.envs.tasks import (  # noqa: F401  (re-exported: the env's public vocabulary)
     ACTIONS,
     CONTAINERS,
@@ -71,7 +72,6 @@ from narrated.policy.observations import (  # noqa: F401  (re-exported)
 )
 from narrated.seeds import INSTRUCTION_STREAM
 
-BOX_SOURCES = ("projected", "render")
 #: Physics steps between two "drop" events of `PlaceObjectEnv.frame_hook` (the settle check interval).
 DROP_EVENT_STEPS = 12
 
@@ -136,6 +136,9 @@ class PlaceObjectEnv(gym.Env):
         from narrated.policy.rewards import make_reward
         from narrated.sim import TabletopScene
 
+        check_env_arguments(obs_mode=obs_mode, split=split, reward=reward, shaped=shaped, render_mode=render_mode,
+                            synthesis_samples=synthesis_samples, box_source=box_source, shaping_scale=shaping_scale,
+                            progress_scale=progress_scale, task=task, relations=relations)
         self.relations = check_relations(relations, relation_weights)
         self.relation_weights = None if relation_weights is None else tuple(float(w) for w in relation_weights)
         if goal_encoding not in GOAL_ENCODINGS:
@@ -153,7 +156,6 @@ class PlaceObjectEnv(gym.Env):
             self.goal_features = 0 if self.relations is None else len(RELATIONS)
         self.observation_space = observation_space(obs_mode, self.goal_features)
         self.action_space = spaces.Discrete(len(ACTIONS))
-        _check_options(split, synthesis_samples, box_source, task, self.relations)
         self.obs_mode, self.split, self.task, self.shaped = obs_mode, split, task, shaped
         self.box_source = box_source
         self.render_mode = render_mode
@@ -182,6 +184,7 @@ class PlaceObjectEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Start an episode: `seed` is its episode seed; without one, draw a training seed from `np_random`."""
+        check_open(self.scene, "reset")
         super().reset(seed=seed)
         episode_seed = seed if seed is not None else int(self.np_random.integers(0, TEST_SEED_START))
         if self.relations is None:
@@ -203,6 +206,7 @@ class PlaceObjectEnv(gym.Env):
         return self._get_obs(), self._get_info()
 
     def step(self, action):
+        check_open(self.scene, "step")
         if self.episode is None:
             raise RuntimeError("call reset() before step()")
         if self._t >= EPISODE_STEPS:
@@ -406,18 +410,6 @@ class PlaceObjectEnv(gym.Env):
             info["is_success"] = self.is_success()
             info["reward_success"] = bool(self._reward_success)
         return info
-
-
-def _check_options(split: str, synthesis_samples, box_source: str, task: Task | None, relations) -> None:
-    """`ValueError` for a constructor argument of `PlaceObjectEnv` out of its range."""
-    if split not in SUBJECTS:
-        raise ValueError(f"split must be 'seen' or 'unseen', got {split!r}")
-    if isinstance(synthesis_samples, bool) or not isinstance(synthesis_samples, int) or synthesis_samples < 1:
-        raise ValueError(f"synthesis_samples must be an integer >= 1, got {synthesis_samples!r}")
-    if box_source not in BOX_SOURCES:
-        raise ValueError(f"box_source must be one of {BOX_SOURCES}, got {box_source!r}")
-    if task is not None and task.relation not in (relations or ("in",)):
-        raise ValueError(f"the task asks for {task.relation!r}, which relations={relations!r} leaves out")
 
 
 def _progress_scale(provider, override: float | None) -> float | None:
