@@ -9,6 +9,9 @@ import tyro
 
 from narrated.errors import NarratedError
 
+#: The most tries more `narrated instruct --retries` gives one goal (each is a pick and a placement).
+MAX_RETRIES = 5
+
 
 class InstructionError(NarratedError, ValueError):
     """An instruction or policy this command cannot use (unknown object, unsupported relation, bad checkpoint)."""
@@ -28,8 +31,13 @@ class Config:
     seed: int = 0
     """Layout seed (where the reference stands and its yaw); test-range seeds."""
     detector: bool = True
-    """Also ask the reward detector whether the goal was achieved."""
+    """Ask the reward detector whether each goal was achieved (and every earlier one still holds): the closed
+    loop. Without it nothing is retried and only the ground-truth rule's verdict is printed."""
+    retries: int = 2
+    """Tries more for a goal the reward detector says is not reached (0: open loop); at most `MAX_RETRIES`."""
 
     def __post_init__(self) -> None:
+        if isinstance(self.retries, bool) or not isinstance(self.retries, int) or not 0 <= self.retries <= MAX_RETRIES:
+            raise InstructionError(f"--retries {self.retries!r}: give a whole number from 0 to {MAX_RETRIES}")
         if self.video is not None and Path(self.video).suffix.lower() != ".mp4":
             raise InstructionError(f"--video {self.video}: videos are written as mp4; give a path ending in .mp4")

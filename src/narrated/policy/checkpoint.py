@@ -64,6 +64,10 @@ class Policy:
 
     def act(self, observation) -> int:
         """The greedy action for one observation."""
+        return int(np.argmax(self.q_values(observation)))
+
+    def q_values(self, observation) -> np.ndarray:
+        """The Q network's value of each action for one observation."""
         import torch
 
         with torch.no_grad():
@@ -76,7 +80,7 @@ class Policy:
                     tensor["goal"] = torch.as_tensor(np.asarray(observation["goal"]), dtype=torch.float32)[None]
             else:
                 tensor = torch.as_tensor(np.asarray(observation), dtype=torch.float32)[None]
-            return int(self.q_net(tensor).argmax(dim=1)[0])
+            return self.q_net(tensor)[0].numpy()
 
 
 def save_policy(model, directory: str | Path, obs_mode: ObsMode, config: dict, task: Task = "in",

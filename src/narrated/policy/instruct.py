@@ -1,8 +1,10 @@
 """``narrated instruct "put the lego inside the blue bowl"``: run a trained policy on a spoken-style instruction.
 
-Parses the sentence, builds a scene with the named subject and container (objects never seen in
-training too), runs the policy, prints whether it succeeded by the ground-truth rule and what the
-reward detector said, and optionally writes a video of the rollout.
+The command (`run`) carries out every goal of the sentence in a cluttered scene, each checked by the
+reward detector and retried when it says the goal is not reached (`narrated.policy.chain`), printing
+each step with the detector's and the rule's verdicts, and optionally writes one video of the chain.
+`instruct` is the one-goal rollout of the Python API and the report's videos: a scene with the named
+subject and reference only (objects never seen in training too), the subject starting in the gripper.
 """
 
 from __future__ import annotations
@@ -12,10 +14,10 @@ from pathlib import Path
 
 from narrated.config.instruct import Config, InstructionError
 from narrated.goals import RELATIONS
-from narrated.language import ParseError, parse_goal
+from narrated.policy.chain import plan, read_goals, report_lines, run_chain, supported
 from narrated.policy.checkpoint import load_policy
-from narrated.policy.envs.place import ACTIONS, PlaceObjectEnv
-from narrated.policy.envs.tasks import RELATION_ASSETS, Task
+from narrated.policy.envs.place import PlaceObjectEnv
+from narrated.policy.envs.tasks import Task
 from narrated.policy.rewards import load_detector
 from narrated.policy.video import record_rollout, save_rollout_video
 from narrated.seeds import TEST_SEED_START
@@ -24,15 +26,6 @@ from narrated.staging import fetch
 
 #: The multi-relation R_d policy shipped in the package (`narrated train-policy --task relations --reward learned`).
 DEFAULT_POLICY = Path(__file__).parent / "default"
-
-
-def _supported(relation: str) -> tuple[set[str], set[str]]:
-    """(references, subjects) the env has for a relation, over both splits."""
-    references, subjects = set(), set()
-    for split_references, split_subjects in RELATION_ASSETS[relation].values():
-        references |= set(split_references)
-        subjects |= set(split_subjects)
-    return references, subjects
 
 
 def task_from_sentence(sentence: str, relations: tuple[str, ...] | None = None):
@@ -47,17 +40,16 @@ def task_from_sentence(sentence: str, relations: tuple[str, ...] | None = None):
             lacks, or objects the task family does not have for that relation; the message lists what is
             supported.
     """
-    try:
-        goal = parse_goal(sentence)
-    except ParseError as error:
-        supported = ", ".join(RELATIONS)
-        hint = "" if supported in str(error) else f"; supported relations: {supported}"
-        raise InstructionError(f"{error}{hint}") from error
+    steps = read_goals(sentence)  # negations and questions refused, as by the command
+    if len(steps) > 1:
+        raise InstructionError(f"{sentence!r} states {len(steps)} goals; this function carries out one: give the "
+                               "sentence to the `narrated instruct` command (narrated.policy.chain.run_chain)")
+    goal = steps[0].goal
     relations = relations or RELATIONS
     if goal.relation not in relations:
         raise InstructionError(f"this policy carries out {', '.join(repr(r) for r in relations)}; {sentence!r} asks "
                                f"for {goal.relation!r}: use the default six-relation policy (no --policy)")
-    references, subjects = _supported(goal.relation)
+    references, subjects = supported(goal.relation)
     subject, reference = lookup(goal.subject), lookup(goal.object)
     for phrase, spec, allowed, role in ((goal.subject, subject, subjects, "subject"),
                                         (goal.object, reference, references, "reference")):
@@ -126,11 +118,10 @@ def _detector_verdict(env, task, scorer):
 
 
 def run(config: Config) -> None:
-    """The `narrated instruct` command."""
-    result = instruct(config)  # an InstructionError is one line from the CLI's error boundary
-    print(f"instruction: {result['sentence']}")
-    print(f"actions: {', '.join(ACTIONS[a] for a in result['actions'])}")
-    print(f"success (ground-truth rule): {result['success']}")
-    print(f"reward detector says: {result['detector']}")
+    """The `narrated instruct` command: the sentence's goals in clutter, closed loop (`narrated.policy.chain`)."""
+    plan(config.sentence)  # the sentence's own errors before the policy is loaded
+    result = run_chain(config, load(config.policy))  # an InstructionError is one line from the CLI's error boundary
+    for line in report_lines(result):
+        print(line)
     if config.video is not None:
         print(f"video: {config.video}")

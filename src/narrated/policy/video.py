@@ -120,7 +120,11 @@ class _Recorder:
         self.events.append(event)
         if not self.render:
             return
-        if event == "reset":
+        if event == "pick":  # a cluttered scene's subject picked up where it stands (`narrated.policy.envs.clutter`)
+            task = self.env.episode.task
+            self._frame(" ".join(["picking up the", *([task.subject_color] if task.subject_color else []),
+                                  task.subject]))
+        elif event == "reset":
             self._frame("start")
         elif event == "before_move":
             self.moves += 1
@@ -176,7 +180,8 @@ class _Recorder:
 
 
 def record_rollout(env, act: Callable[[object], int], seed: int, camera=None, frames_per_move: int = 8,
-                   render: bool = True, display_arm: bool = True, slow_fall: bool = True) -> Rollout:
+                   render: bool = True, display_arm: bool = True, slow_fall: bool = True,
+                   options: dict | None = None) -> Rollout:
     """Run the policy `act` for one episode of `env` (reset with `seed`), rendering it for a video.
 
     Args:
@@ -190,6 +195,7 @@ def record_rollout(env, act: Callable[[object], int], seed: int, camera=None, fr
             for display only); False shows the joints the env's IK left.
         slow_fall: show the first `SLOW_FALL_STEPS` physics steps after the release every `SLOW_FALL_EVERY`
             steps (slow motion; a fall of 20 cm lasts 0.2 s), the rest every ``DROP_EVENT_STEPS``.
+        options: ``env.reset``'s options (a cluttered scene's, `narrated.policy.chain`).
 
     Returns:
         The `Rollout`; the env is left at the episode's end (e.g. for the reward detector's render).
@@ -200,7 +206,7 @@ def record_rollout(env, act: Callable[[object], int], seed: int, camera=None, fr
     recorder = _Recorder(base, camera or viewing_camera(), frames_per_move, render, display_arm, slow_fall)
     base.frame_hook = recorder
     try:
-        observation, info = env.reset(seed=seed)
+        observation, info = env.reset(seed=seed, options=options)
         if "reset" not in recorder.events:
             raise RuntimeError(f"{type(base).__name__} does not call frame_hook; it cannot be recorded")
         actions, terminated = [], False

@@ -32,6 +32,7 @@ from gymnasium import spaces
 
 from narrated.goals import RELATIONS
 from narrated.policy.envs.arguments import BOX_SOURCES, check_env_arguments, check_open  # noqa: F401
+from narrated.policy.envs.clutter import pick_path
 from narrated.policy.envs.tasks import (  # noqa: F401  (re-exported: the env's public vocabulary)
     ACTIONS,
     CONTAINERS,
@@ -180,23 +181,40 @@ class PlaceObjectEnv(gym.Env):
         """The reference body (the "in" task's container)."""
         return self.reference
 
+    def handle(self, key: str) -> int:
+        """The body of a cluttered scene's object (its `clutter.Placed` key)."""
+        return self._bodies[key]
+
     # --------------------------------------------------------------------------------------- gym API
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        """Start an episode: `seed` is its episode seed; without one, draw a training seed from `np_random`."""
+        """Start an episode: `seed` is its episode seed; without one, draw a training seed from `np_random`.
+
+        With ``options`` a caller sets the scene up (a chain of goals, `narrated.policy.chain`):
+        ``"objects"``, `narrated.policy.envs.clutter.Placed` objects to lay out on a cleared table (every
+        one of them movable but the containers), or ``"keep": True`` to leave the table as the last
+        episode left it; ``"subject"`` and ``"reference"``, the keys of two of them; ``"relation"``. The
+        subject is then grasped from where it stands and carried to the hold pose (`clutter.pick_path`;
+        "pick" events for recorders) instead of appearing there.
+        """
         check_open(self.scene, "reset")
         super().reset(seed=seed)
         episode_seed = seed if seed is not None else int(self.np_random.integers(0, TEST_SEED_START))
-        if self.relations is None:
+        if options and "subject" in options:
+            self.episode = self._scene_episode(episode_seed, options)
+        elif self.relations is None:
             self.episode = sample_episode(episode_seed, self.split, self.task)
         else:
             self.episode = sample_relation_episode(episode_seed, self.split, self.relations, self.relation_weights,
                                                    self.task)
-        self._layout(self.episode)
+        if not (options and "subject" in options):
+            self._layout(self.episode)
         self._sentence = self._instruction_of(self.episode)
         self.goal_position = None
         if self.progress_scale is None or (self.shaped and self.shaping_scale):  # a dense reward's goal only shapes
             self.goal_position = self.reward_provider.goal(self.scene, self.episode, self.subject, self.reference)
+        if options and "subject" in options:
+            self._pick()
         self._hold()
         self._t = 0
         self._distance = self._goal_distance()
@@ -292,15 +310,16 @@ class PlaceObjectEnv(gym.Env):
         if self.frame_hook is not None:
             self.frame_hook(event)
 
-    def _body(self, name: str, color: str | None) -> int:
-        # Each asset is loaded once per env; bodies not in the episode wait far away (see `_park`).
-        scene = self.scene
-        if name not in self._bodies:
+    def _body(self, name: str, color: str | None, key: str | None = None) -> int:
+        # Each asset is loaded once per env (per `key`: a chain's scene may hold two of a kind); bodies not
+        # in the episode wait far away (see `_park`).
+        scene, key = self.scene, key or name
+        if key not in self._bodies:
             handle = scene.add_object(name, (0.0, 0.0, -5.0 - len(self._bodies)))
-            self._bodies[name] = handle
+            self._bodies[key] = handle
             # the 3D bounding box in the body frame (loaded upright, yaw 0), for projected boxes
             self._local_corners[handle] = scene.local_box_corners(handle)
-        handle = self._bodies[name]
+        handle = self._bodies[key]
         scene.set_color(handle, color)  # also the label renders report
         return handle
 
@@ -318,6 +337,40 @@ class PlaceObjectEnv(gym.Env):
         self.subject = self._body(task.subject, task.subject_color)
         self.scene.set_static(self.subject, static=False)
         self.scene.place(self.reference, episode.reference_xy, episode.reference_yaw)
+
+    def _scene_episode(self, seed: int, options: dict) -> Episode:
+        """The episode of a scene the caller sets up (see `reset`)."""
+        scene = self.scene
+        if not options.get("keep"):
+            scene.release()
+            self._park()
+            for placed in options["objects"]:
+                handle = self._body(placed.name, placed.color, key=placed.key)
+                scene.set_static(handle, static=scene.objects[handle].spec.is_container)
+                scene.place(handle, placed.xy, placed.yaw)
+            scene.settle()
+        self.subject, self.reference = self._bodies[options["subject"]], self._bodies[options["reference"]]
+        subject, reference = scene.objects[self.subject], scene.objects[self.reference]
+        task = Task(subject.spec.name, reference.spec.name, reference.color, subject.color, options["relation"])
+        return Episode(seed, task, tuple(float(v) for v in scene.centre(self.reference)[:2]), scene.yaw(self.reference))
+
+    def _pick(self) -> None:
+        """Grasp the subject where it stands and carry it above the region centre (`clutter.pick_path`)."""
+        scene = self.scene
+        scene.release()
+        scene.reset_arm()
+        path, grasp_at = pick_path(scene.gripper_position(), scene.aabb(self.subject),
+                                   (REGION_CENTRE[0], REGION_CENTRE[1], HOLD_HEIGHT))
+        yaw = scene.yaw(self.subject)
+        for index, point in enumerate(path):
+            scene.move_gripper(point, iterations=2)
+            if index == grasp_at:
+                scene.grasp(self.subject)
+            if index > grasp_at:  # turned to the hold pose's yaw on the way, as the teacher turns what it carries
+                turned = yaw * (1 - (index - grasp_at) / (len(path) - 1 - grasp_at))
+                scene.place(self.subject, tuple(scene.centre(self.subject)), turned)
+            self._emit("pick")
+        scene.release()
 
     def _hold(self) -> None:
         scene = self.scene

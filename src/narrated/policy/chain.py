@@ -1,0 +1,479 @@
+"""A whole task from one sentence: its goals carried out one after another in a cluttered scene, each
+checked by the learned reward (issue 22).
+
+`plan` reads the sentence's goals (`narrated.language.sequence`) and grounds every noun phrase in the
+catalogue (`ground`): a word it cannot honour — a colour the catalogue lacks, a count, an ordinal, an
+attribute such as "small" — is refused by name, as is an object the task family cannot use in that role,
+all before anything moves. `lay_out` puts every object a goal names on the table plus distractors (3-6
+objects, one of the same kind as a named one told apart by colour where the sentence names a colour):
+the references inside the policy's region, where the shipped policy was trained to find them, the
+subjects and distractors beside it, every goal point clear of the others. `run_chain` then carries the
+goals out in one `PlaceObjectEnv`: the subject is picked up where it stands (`envs.clutter.pick_path`),
+the placement policy places it, and the next goal starts from the scene that results.
+
+Closed loop: after each placement the reward detector judges the goal and every earlier one; a goal it
+says is not reached is tried again (up to ``retries`` times; each try picks the subject up again and
+changes the policy's least sure move of the first try, its k-th least sure on the k-th retry, to its
+second best), and an earlier goal it says a later step broke is reported. The simulator's rule only
+scores: it is printed beside the detector's verdict and never steers anything.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+
+from narrated.config.instruct import Config, InstructionError
+from narrated.goals import DIRECTIONAL, RELATIONS, Goal
+from narrated.language import ParseError
+from narrated.language.sequence import SequencedGoal, parse_sequence
+from narrated.policy.envs.clutter import Placed
+from narrated.policy.envs.place import ACTIONS, REGION_CENTRE, REGION_SIZE, PlaceObjectEnv
+from narrated.policy.envs.tasks import (
+    RELATION_PAIRS,
+    RELATION_PHRASES,
+    Task,
+    directional_goal_xy,
+    reachable,
+    refusal,
+)
+from narrated.seeds import TEST_SEED_START
+from narrated.sim.assets import COLORS, AssetSpec, catalogue, lookup
+
+#: Objects on the table: at least this many (distractors fill up), distractors stop at the most.
+OBJECTS = (3, 6)
+#: Where subjects and distractors stand (x bands beside the region, y across it; m): in view, in reach.
+BESIDE_X = ((-0.14, -0.09), (0.09, 0.13))
+BESIDE_Y = (-0.19, 0.19)
+#: Free space (m) kept between two objects' footprints, and around a goal point.
+CLEARANCE = 0.025
+#: Layouts drawn before a sentence's scene is given up, and spots tried for each object of one.
+LAYOUT_TRIES, SPOT_TRIES = 200, 40
+#: Words a user may mean as a colour that the catalogue has no paint for.
+OTHER_COLOURS = frozenset("pink brown grey gray silver gold golden cyan magenta beige violet turquoise navy "
+                          "maroon teal lime olive crimson scarlet".split())
+COUNTS = frozenset("two three four five six seven eight nine ten both all every each several many few some "
+                   "pair couple dozen".split())
+ORDINALS = frozenset("first second third fourth fifth last next other another same former latter".split())
+#: Words the parser may leave in a phrase that name nothing about the object.
+NEUTRAL = frozenset({"the", "a", "an", "this", "that"})
+
+
+@dataclass(frozen=True)
+class Mention:
+    """A noun phrase grounded in the catalogue: which asset, and the colour it names (None: none named)."""
+
+    phrase: str
+    spec: AssetSpec
+    color: str | None
+
+
+@dataclass(frozen=True)
+class ChainGoal:
+    """One goal of a chain, grounded.
+
+    Attributes:
+        goal: the parsed goal (the user's phrases).
+        clause: the words it was read from.
+        subject: key of the object to move (``"yellow duck"``).
+        reference: key of the reference (``"red box"``).
+        relation: one of `RELATIONS`.
+    """
+
+    goal: Goal
+    clause: str
+    subject: str
+    reference: str
+    relation: str
+
+    @property
+    def sentence(self) -> str:
+        """The instruction of this goal alone ("put the yellow duck inside the red box")."""
+        return f"put the {self.subject} {RELATION_PHRASES[self.relation]} the {self.reference}"
+
+    @property
+    def statement(self) -> str:
+        """What the reward detector is asked ("the yellow duck is in the red box")."""
+        return Goal(self.subject, self.relation, self.reference).sentence()
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """Whether a goal holds: the reward detector's verdict (or why it has none) and the rule's."""
+
+    detector: bool | str
+    rule: bool
+
+
+@dataclass(frozen=True)
+class Step:
+    """One goal carried out.
+
+    Attributes:
+        goal: the goal.
+        attempts: tries made (1 + retries used).
+        actions: the last try's moves.
+        verdict: after the last try.
+        earlier: the earlier goals' verdicts after this step, in order.
+    """
+
+    goal: ChainGoal
+    attempts: int
+    actions: tuple[int, ...]
+    verdict: Verdict
+    earlier: tuple[Verdict, ...]
+
+
+@dataclass(frozen=True)
+class ChainResult:
+    """A sentence carried out: the scene it started from and each step."""
+
+    sentence: str
+    objects: tuple[Placed, ...]
+    steps: tuple[Step, ...]
+
+    def completed(self, judge: str = "rule") -> int:
+        """Consecutive goals done from the first (``judge``: "rule" or "detector"), counted at the end of each step."""
+        done = 0
+        for step in self.steps:
+            ok = step.verdict.rule if judge == "rule" else step.verdict.detector is True
+            if not ok:
+                break
+            done += 1
+        return done
+
+
+# --------------------------------------------------------------------------------------- planning
+
+
+def supported(relation: str) -> tuple[set[str], set[str]]:
+    """(references, subjects) the task family has for a relation, over both splits."""
+    references, subjects = set(), set()
+    for pairs in RELATION_PAIRS[relation].values():
+        subjects |= {subject for subject, _ in pairs}
+        references |= {reference for _, reference in pairs}
+    return references, subjects
+
+
+def ground(phrase: str) -> Mention:
+    """The catalogue asset and colour a noun phrase names; `InstructionError` naming a word it cannot honour."""
+    spec = lookup(phrase)
+    words = phrase.lower().replace("-", " ").split()
+    singular = lookup(" ".join([*words[:-1], words[-1][:-1]])) if words[-1].endswith("s") else None
+    if spec is None and singular is not None:
+        raise InstructionError(f"{phrase!r}: {words[-1]!r} asks for several; a goal moves one object, e.g. "
+                               f"'the {singular.name}'")
+    if spec is None:
+        raise InstructionError(f"no object called {phrase!r} in the catalogue; objects: "
+                               f"{', '.join(a.name for a in catalogue())}")
+    name = max((n.split() for n in spec.names if _contains(words, n.split())), key=len)
+    start = next(i for i in range(len(words)) if words[i : i + len(name)] == name)
+    rest = [w for w in words[:start] + words[start + len(name) :] if w not in NEUTRAL]
+    colours = [w for w in rest if w in COLORS]
+    for word in rest:
+        if word in COLORS:
+            continue
+        raise InstructionError(f"{phrase!r}: {_why_not(word, spec)}")
+    if len(set(colours)) > 1:
+        raise InstructionError(f"{phrase!r} names two colours ({' and '.join(colours)}); an object has one")
+    return Mention(phrase, spec, colours[0] if colours else None)
+
+
+def _contains(words: list[str], name: list[str]) -> bool:
+    return any(words[i : i + len(name)] == name for i in range(len(words) - len(name) + 1))
+
+
+def _why_not(word: str, spec: AssetSpec) -> str:
+    if word in OTHER_COLOURS:
+        return f"there is no {word} {spec.name}: the catalogue's colours are {', '.join(COLORS)}"
+    if word in COUNTS or word.isdigit():
+        return f"{word!r} asks for a count; a goal moves one object, e.g. 'the {spec.name}'"
+    if word in ORDINALS:
+        return f"{word!r} picks one of several by order, which the scene cannot tell; name it by its colour"
+    return f"the robot cannot tell objects apart by {word!r}; name the {spec.name} by its colour"
+
+
+def read_goals(sentence: str) -> tuple[SequencedGoal, ...]:
+    """`parse_sequence`, its refusals as `InstructionError`s that name the supported relations."""
+    try:
+        return parse_sequence(sentence)
+    except ParseError as error:
+        known = ", ".join(RELATIONS)
+        hint = "" if known in str(error) else f"; supported relations: {known}"
+        raise InstructionError(f"{error}{hint}") from error
+
+
+def plan(sentence: str, relations: tuple[str, ...] = RELATIONS) -> tuple[ChainGoal, ...]:
+    """The sentence's goals grounded in the catalogue, each checked against the task family.
+
+    Raises:
+        InstructionError: an unparseable or refused sentence or clause, a word that cannot be grounded, an
+            object the family cannot use in its role, a relation the policy lacks; the message says which.
+    """
+    steps = read_goals(sentence)
+    mentions = [(ground(step.goal.subject), ground(step.goal.object)) for step in steps]
+    keys = _keys([m for pair in mentions for m in pair])
+    goals = []
+    for step, (subject, reference) in zip(steps, mentions, strict=True):
+        goals.append(_check(step, subject, reference, keys, relations))
+    return tuple(goals)
+
+
+def _keys(mentions: list[Mention]) -> dict[str, str]:
+    """Each phrase's object key: a phrase without a colour is the one object of its kind the sentence colours."""
+    named: dict[str, list[str]] = {}
+    for mention in mentions:
+        if mention.color is not None and mention.color not in named.setdefault(mention.spec.name, []):
+            named[mention.spec.name].append(mention.color)
+        named.setdefault(mention.spec.name, [])
+    keys = {}
+    for mention in mentions:
+        colours = named[mention.spec.name]
+        if mention.color is None and len(colours) > 1:
+            which = " or the ".join(f"{c} {mention.spec.name}" for c in colours)
+            raise InstructionError(f"{mention.phrase!r} could be the {which}; say which by its colour")
+        color = mention.color or (colours[0] if colours else mention.spec.default_color)
+        keys[mention.phrase] = f"{color} {mention.spec.name}"
+    return keys
+
+
+def _check(step: SequencedGoal, subject: Mention, reference: Mention, keys: dict[str, str],
+           relations: tuple[str, ...]) -> ChainGoal:
+    relation = step.goal.relation
+    if relation not in relations:
+        raise InstructionError(f"this policy carries out {', '.join(repr(r) for r in relations)}; {step.clause!r} asks "
+                               f"for {relation!r}: use the default six-relation policy (no --policy)")
+    references, subjects = supported(relation)
+    for mention, allowed, role in ((subject, subjects, "subject"), (reference, references, "reference")):
+        if mention.spec.name not in allowed:
+            raise InstructionError(f"the robot cannot use {mention.spec.name!r} as the {role} of {relation!r} "
+                                   f"(in {step.clause!r}); {role}s for {relation!r}: {', '.join(sorted(allowed))}")
+    subject_key, reference_key = keys[subject.phrase], keys[reference.phrase]
+    if subject_key == reference_key:
+        raise InstructionError(f"{step.clause!r}: the subject and the reference are both the {subject_key}; "
+                               "name two different objects")
+    # two of a kind told apart by colour stand beside each other; physics decides the other pairs
+    reason = None if subject.spec.name == reference.spec.name and relation in DIRECTIONAL else refusal(
+        subject.spec.name, relation, reference.spec.name)
+    if reason:
+        raise InstructionError(f"{step.clause!r}: {reason}")
+    return ChainGoal(step.goal, step.clause, subject_key, reference_key, relation)
+
+
+# --------------------------------------------------------------------------------------- layout
+
+
+@functools.cache
+def footprint(name: str) -> float:
+    """Half the diagonal (m) of an asset's footprint on the table, measured in a scene without a robot."""
+    from narrated.sim import TabletopScene
+
+    with TabletopScene(with_robot=False) as scene:
+        size = scene.objects[scene.add_object(name, (0.0, 0.0))].size
+    return float(np.hypot(size[0], size[1]) / 2)
+
+
+def lay_out(goals: tuple[ChainGoal, ...], rng: np.random.Generator) -> tuple[Placed, ...]:
+    """The scene of a chain: every named object plus distractors (see the module docstring).
+
+    Raises:
+        InstructionError: no layout of `LAYOUT_TRIES` keeps every object and goal point apart.
+    """
+    named = list(dict.fromkeys(k for g in goals for k in (g.subject, g.reference)))
+    coloured = [k for g in goals for k, phrase in ((g.subject, g.goal.subject), (g.reference, g.goal.object))
+                if ground(phrase).color is not None]
+    objects = named + _distractors(named, list(dict.fromkeys(coloured)), rng)
+    references = {g.reference for g in goals}
+    for _ in range(LAYOUT_TRIES):
+        placed = _draw(objects, references, rng)
+        if placed is not None and _goals_clear(goals, placed):
+            return tuple(placed)
+    raise InstructionError(f"cannot lay out {len(named)} objects so that every goal of the sentence can be reached "
+                           "with room to spare; give fewer goals or fewer objects")
+
+
+def _distractors(named: list[str], coloured: list[str], rng: np.random.Generator) -> list[str]:
+    """1-2 distractors (3-6 objects in all): first, if the sentence tells an object by its colour, one of its kind
+    in another colour; then other kinds."""
+    kinds = {key.split()[-1] for key in named}
+    want = max(OBJECTS[0], min(OBJECTS[1], len(named) + int(rng.integers(1, 3)))) - len(named)
+    chosen: list[str] = []
+    if want > 0 and coloured:  # the same kind in another colour: the colour is what tells them apart
+        key = coloured[int(rng.integers(len(coloured)))]
+        colour, name = key.split()[0], key.split()[-1]
+        others = [c for c in sorted(COLORS) if f"{c} {name}" not in named and c != colour]
+        chosen.append(f"{others[int(rng.integers(len(others)))]} {name}")
+    pool = [a.name for a in catalogue() if a.name not in kinds]
+    while len(chosen) < want and pool:
+        name = pool.pop(int(rng.integers(len(pool))))
+        chosen.append(f"{sorted(COLORS)[int(rng.integers(len(COLORS)))]} {name}")
+    return chosen
+
+
+def _draw(objects: list[str], references: set[str], rng: np.random.Generator) -> list[Placed] | None:
+    """One object after the other, each at the first of `SPOT_TRIES` random spots clear of those before; None if
+    one finds none."""
+    placed: list[Placed] = []
+    for key in sorted(objects, key=lambda k: k not in references):  # references first: the region is small
+        name = key.split()[-1]
+        for _ in range(SPOT_TRIES):
+            if key in references:
+                xy = np.asarray(REGION_CENTRE) + rng.uniform(-0.5, 0.5, size=2) * np.asarray(REGION_SIZE)
+            else:
+                xy = np.array([rng.uniform(*BESIDE_X[int(rng.integers(2))]), rng.uniform(*BESIDE_Y)])
+            if all(np.linalg.norm(xy - other.xy) >= footprint(name) + footprint(other.name) + CLEARANCE
+                   for other in placed):
+                break
+        else:
+            return None
+        yaw = float(rng.uniform(-np.pi, np.pi))
+        placed.append(Placed(key, name, key.split()[0], (float(xy[0]), float(xy[1])), yaw))
+    return placed
+
+
+def _goals_clear(goals: tuple[ChainGoal, ...], placed: list[Placed]) -> bool:
+    """Every directional goal reachable from its reference, its goal point clear of every other object."""
+    where = {p.key: p for p in placed}
+    for goal in goals:
+        if goal.relation not in DIRECTIONAL:
+            continue
+        reference, subject = where[goal.reference], where[goal.subject]
+        task = Task(subject.name, reference.name, reference.color, subject.color, goal.relation)
+        if not reachable(task, reference.xy):
+            return False
+        point = directional_goal_xy(goal.relation, reference.xy, footprint(reference.name), footprint(subject.name))
+        for other in placed:
+            if other.key in (goal.subject, goal.reference):
+                continue
+            if np.linalg.norm(point - other.xy) < footprint(subject.name) + footprint(other.name) + CLEARANCE:
+                return False
+    return True
+
+
+# --------------------------------------------------------------------------------------- running
+
+
+def run_chain(config: Config, policy, scorer=None) -> ChainResult:
+    """Carry out `config.sentence` with `policy` (a loaded `narrated.policy.checkpoint.Policy`).
+
+    Args:
+        config: the instruct command's settings (sentence, seed, retries, video, detector).
+        policy: the placement policy.
+        scorer: the reward detector (`RewardDetector.load()` if None and ``config.detector``).
+    """
+    from narrated.policy.rewards import load_detector
+    from narrated.policy.video import record_rollout
+
+    goals = plan(config.sentence, policy.relations)  # every refusal before anything moves
+    seed = TEST_SEED_START + config.seed
+    objects = lay_out(goals, np.random.default_rng([seed, len(goals)]))
+    if config.detector and scorer is None:
+        scorer = load_detector()
+    env = PlaceObjectEnv(obs_mode=policy.obs_mode, task=None, instruction=goals[0].sentence, **policy.env_kwargs())
+    if env.goal_features != policy.goal_features:
+        env.close()
+        raise InstructionError(f"the policy expects {policy.goal_features} goal features but its goal encoding "
+                               f"({policy.goal_encoding}) gives {env.goal_features}; retrain it with "
+                               "`narrated train-policy --task relations`")
+    steps, clips = [], []
+    try:
+        for index, goal in enumerate(goals):
+            env.instruction = goal.sentence
+            margins: list[float] = []
+            for attempt in range(1 + config.retries):
+                options = {"subject": goal.subject, "reference": goal.reference, "relation": goal.relation}
+                options.update({"objects": objects} if index == 0 and attempt == 0 else {"keep": True})
+                act = _policy_with_flip(policy, margins, attempt)
+                rollout = record_rollout(env, act, seed + index, render=config.video is not None, options=options,
+                                         frames_per_move=4, slow_fall=False)
+                verdict = _verdict(env, goal, scorer)
+                if config.video is not None:
+                    clips.append((rollout, goal, index, attempt, verdict))
+                if verdict.detector is True or scorer is None:
+                    break
+            earlier = tuple(_verdict(env, before, scorer) for before in goals[:index])
+            steps.append(Step(goal, attempt + 1, tuple(rollout.actions), verdict, earlier))
+    finally:
+        env.close()
+    result = ChainResult(config.sentence, objects, tuple(steps))
+    if config.video is not None:
+        _save_video(result, clips, config.video)
+    return result
+
+
+def _policy_with_flip(policy, margins: list[float], attempt: int):
+    """The greedy policy; on retry k, its k-th least sure move of the first try (by Q margin) is its second best."""
+    flip_at = None
+    if attempt > 0 and margins:
+        flip_at = int(np.argsort(margins)[(attempt - 1) % len(margins)])
+    step = [0]
+
+    def act(observation) -> int:
+        values = np.asarray(policy.q_values(observation), dtype=float)
+        order = np.argsort(-values, kind="stable")
+        if attempt == 0:
+            margins.append(float(values[order[0]] - values[order[1]]))
+        action = int(order[1] if step[0] == flip_at else order[0])
+        step[0] += 1
+        return action
+
+    return act
+
+
+def _verdict(env: PlaceObjectEnv, goal: ChainGoal, scorer) -> Verdict:
+    scene = env.scene
+    rule = goal.relation in scene.relations(env.handle(goal.subject), env.handle(goal.reference))
+    if scorer is None:
+        return Verdict("off", rule)
+    try:
+        return Verdict(bool(scorer.reward(scene.render(segmentation=True), goal.statement)), rule)
+    except ValueError as error:  # the detector did not find an object (hidden, fallen off the view)
+        return Verdict(f"no verdict ({str(error).splitlines()[0]})", rule)
+
+
+def _save_video(result: ChainResult, clips, path) -> None:
+    from narrated.policy.video import annotate, write_video
+
+    frames = []
+    total = len(result.steps)
+    for rollout, goal, index, attempt, verdict in clips:
+        title = f"{index + 1}/{total}: {goal.sentence}" + (f" (try {attempt + 1})" if attempt else "")
+        detector = verdict.detector if isinstance(verdict.detector, bool) else None
+        frames += annotate(dataclasses.replace(rollout, sentence=title, success=verdict.rule), detector)
+    write_video(frames, path)
+
+
+def report_lines(result: ChainResult) -> list[str]:
+    """What `narrated instruct` prints: each step with the detector's and the rule's verdicts."""
+    lines = [f"instruction: {result.sentence}",
+             "scene: " + ", ".join(p.key for p in result.objects)]
+    for number, step in enumerate(result.steps, 1):
+        tries = f" ({step.attempts} tries)" if step.attempts > 1 else ""
+        lines.append(f"step {number}/{len(result.steps)}: {step.goal.sentence}{tries}")
+        lines.append(f"  actions: {', '.join(ACTIONS[a] for a in step.actions)}")
+        lines.append(f"  reward detector says: {_say(step.verdict.detector)}; "
+                     f"success (ground-truth rule): {step.verdict.rule}")
+        if step.earlier:
+            held = sum(v.detector is True for v in step.earlier), sum(v.rule for v in step.earlier)
+            lines.append(f"  earlier goals still holding: {held[0]}/{len(step.earlier)} by the reward detector, "
+                         f"{held[1]}/{len(step.earlier)} by the rule")
+        for earlier, verdict in zip(result.steps, step.earlier, strict=False):
+            if verdict.detector is not True or not verdict.rule:
+                lines.append(f"  broke an earlier goal? {earlier.goal.sentence} (reward detector: "
+                             f"{_say(verdict.detector)}; rule: {verdict.rule})")
+    lines.append(f"completed: {result.completed('detector')}/{len(result.steps)} goals in a row by the reward "
+                 f"detector, {result.completed('rule')}/{len(result.steps)} by the ground-truth rule")
+    return lines
+
+
+def _say(detector: bool | str) -> str:
+    if isinstance(detector, bool):
+        return "reached" if detector else "not reached"
+    return detector
+
+
+__all__ = ["ChainGoal", "ChainResult", "Step", "Verdict", "ground", "lay_out", "plan", "read_goals", "report_lines",
+           "run_chain", "supported"]

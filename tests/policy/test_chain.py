@@ -1,0 +1,114 @@
+"""Chains of goals from one sentence in cluttered scenes, closed loop on the reward detector."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from narrated.config.instruct import Config, InstructionError
+from narrated.policy.chain import ChainResult, footprint, lay_out, plan, report_lines, run_chain
+from narrated.policy.checkpoint import load_policy
+from narrated.policy.envs.place import REGION_CENTRE, REGION_SIZE
+from narrated.policy.instruct import DEFAULT_POLICY
+
+DONE_WHEN = "put the duck in the red box, then put the orange to the left of the blue bowl and the can on the book"
+
+
+class Always:
+    """A reward detector that always says the same."""
+
+    def __init__(self, verdict: bool) -> None:
+        self.verdict, self.asked = verdict, []
+
+    def reward(self, view, sentence) -> bool:
+        self.asked.append(sentence)
+        return self.verdict
+
+
+@pytest.fixture(scope="module")
+def policy():
+    return load_policy(DEFAULT_POLICY)
+
+
+def test_plan_grounds_each_goal_in_the_order_said():
+    goals = plan(DONE_WHEN)
+    assert [(g.subject, g.relation, g.reference) for g in goals] == [
+        ("yellow duck", "in", "red box"), ("orange orange", "left of", "blue bowl"), ("red can", "on", "purple book")]
+    assert goals[0].sentence == "put the yellow duck inside the red box"
+
+
+def test_a_pronoun_and_a_colourless_mention_name_the_same_object():
+    goals = plan("put the red cube in the box, then put it behind the bowl and then put the cube left of the book")
+    assert {g.subject for g in goals} == {"red cube"}
+
+
+@pytest.mark.parametrize(("sentence", "message"), [
+    ("do not put the duck in the red box", "says what not to do"),
+    ("put the duck in the box, then never put the cube in the bowl", "'never put the cube in the bowl'"),
+    ("is the duck in the red box?", "question"),
+    ("put the pink duck in the box", "'pink duck': there is no pink duck"),
+    ("put the small duck in the box", "cannot tell objects apart by 'small'"),
+    ("put the second duck in the box", "'second' picks one of several"),
+    ("put the ducks in the box", "'ducks' asks for several"),
+    ("put the duck in the red box, then put the cube in the blue box and the ball in the box", "'box' could be the "
+     "red box or the blue box"),
+    ("put the duck in the box, then put the tray left of the bowl", "cannot use 'tray' as the subject"),
+    ("put the duck in the box and then dance around", "the clause 'dance around' states no goal"),
+    ("put the red duck in the box, then put the red duck left of the red duck", "both the red duck"),
+])
+def test_refused_before_anything_moves(sentence, message):
+    with pytest.raises(InstructionError, match=message) as caught:
+        plan(sentence)
+    assert "\n" not in str(caught.value)
+
+
+def test_the_command_refuses_before_it_loads_a_policy(monkeypatch):
+    from narrated.policy import instruct
+
+    monkeypatch.setattr(instruct, "load", lambda path: pytest.fail("loaded a policy for a refused sentence"))
+    with pytest.raises(InstructionError, match="not to do"):
+        instruct.run(Config("don't put the duck in the red box"))
+
+
+def test_layout_holds_every_named_object_and_distractors_apart():
+    goals = plan("put the cube in the red box, then put the ball behind the book")
+    for seed in range(5):
+        objects = lay_out(goals, np.random.default_rng(seed))
+        keys = [o.key for o in objects]
+        assert 3 <= len(objects) <= 6 and len(set(keys)) == len(keys)
+        assert {"red cube", "red box", "green ball", "purple book"} <= set(keys)
+        assert any(k.endswith(" box") and k != "red box" for k in keys)  # another box, told apart by its colour
+        for reference in ("red box", "purple book"):
+            xy = np.asarray(next(o.xy for o in objects if o.key == reference))
+            assert np.all(np.abs(xy - REGION_CENTRE) <= np.asarray(REGION_SIZE) / 2)
+        for i, a in enumerate(objects):
+            for b in objects[i + 1:]:
+                assert np.linalg.norm(np.subtract(a.xy, b.xy)) > footprint(a.name) + footprint(b.name)
+        assert lay_out(goals, np.random.default_rng(seed)) == objects
+
+
+def test_a_chain_runs_closed_loop_and_is_deterministic(policy, tmp_path):
+    config = Config("put the duck in the red box, then put the lego behind the book", video=tmp_path / "chain.mp4")
+    result = run_chain(config, policy, scorer=Always(True))
+    assert isinstance(result, ChainResult) and len(result.steps) == 2
+    assert all(step.attempts == 1 and len(step.actions) == 5 for step in result.steps)
+    assert len(result.steps[1].earlier) == 1 and (tmp_path / "chain.mp4").stat().st_size > 0
+    again = run_chain(Config(config.sentence), policy, scorer=Always(True))
+    assert again == result  # recorded or not, the same scene and moves
+    lines = report_lines(result)
+    assert lines[0] == f"instruction: {config.sentence}" and any("step 2/2" in line for line in lines)
+
+
+def test_a_goal_the_detector_rejects_is_retried_and_reported(policy):
+    scorer = Always(False)
+    result = run_chain(Config("put the duck in the red box", retries=2), policy, scorer=scorer)
+    (step,) = result.steps
+    assert step.attempts == 3 and step.verdict.detector is False and result.completed("detector") == 0
+    assert scorer.asked == ["the yellow duck is in the red box"] * 3
+    open_loop = run_chain(Config("put the duck in the red box", retries=0), policy, scorer=Always(False))
+    assert open_loop.steps[0].attempts == 1
+
+
+def test_retries_are_checked():
+    with pytest.raises(InstructionError, match="--retries"):
+        Config("put the duck in the box", retries=-1)
