@@ -35,6 +35,8 @@ from narrated.errors import (
     check_paths,
     deferred_validation,
     flag,
+    forget_secrets,
+    mask_secrets,
 )
 from narrated.folders import output_lock
 from narrated.storage import is_remote, local_folder
@@ -103,6 +105,7 @@ def main(argv: list[str] | None = None) -> None:
     debug = "--debug" in argv or os.environ.get("NARRATED_DEBUG", "") not in ("", "0")
     argv = [a for a in argv if a != "--debug"]
     command = argv[0] if argv and argv[0] in COMMANDS else None
+    forget_secrets()  # this run's storage options and URLs note their own (narrated.errors.mask_secrets)
     try:
         with stop_on_signals(), thread_errors() as background:
             _refuse_empty_paths(argv)
@@ -124,7 +127,7 @@ def main(argv: list[str] | None = None) -> None:
     except BaseException as error:  # noqa: BLE001  (the boundary: every error leaves here as one line)
         code, message = describe(error)
         if code is None:
-            traceback.print_exc()
+            _print_traceback()
             _fail(command, f"internal error, a bug in narrated (not in your input): {type(error).__name__}: "
                            f"{error}; please report it with the traceback above", 1, debug=False)
         _fail(command, message, code, debug)
@@ -347,9 +350,14 @@ def _line(command: str | None, message: str) -> str:
 
 def _fail(command: str | None, message: str, code: int, debug: bool) -> None:
     if debug:
-        traceback.print_exc()
-    print(_line(command, message), file=sys.stderr)
+        _print_traceback()
+    print(mask_secrets(_line(command, message)), file=sys.stderr)
     raise SystemExit(code) from None
+
+
+def _print_traceback() -> None:
+    """The traceback being handled, on stderr, its secrets masked (a store's URL, its options' values)."""
+    sys.stderr.write(mask_secrets(traceback.format_exc()))
 
 
 def _exit_from(error: SystemExit, command: str | None) -> SystemExit:
@@ -358,10 +366,10 @@ def _exit_from(error: SystemExit, command: str | None) -> SystemExit:
         return error
     message = error.code
     if message.startswith("narrated"):
-        print(_one_line(message), file=sys.stderr)
+        print(mask_secrets(_one_line(message)), file=sys.stderr)
         return SystemExit(2 if ": error: " in message else 1)
     message = message.removeprefix("error: ")
-    print(_line(command, _one_line(message)), file=sys.stderr)
+    print(mask_secrets(_line(command, _one_line(message))), file=sys.stderr)
     return SystemExit(2)
 
 

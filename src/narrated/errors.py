@@ -226,6 +226,92 @@ def non_finite_tensor(state: Mapping[str, Any]) -> str | None:
     return None
 
 
+# ---------------------------------------------------------------------------------------------- secrets
+
+#: What replaces a secret in every line, record and log: ``s3://***@bucket/...``.
+MASK = "***"
+#: Words that make an option or a URL query parameter a secret, wherever they stand in its name
+#: (``aws_secret_access_key``, ``X-Amz-Signature``, ``client_secret``, ``sas_token``, ``password``).
+SECRET_WORDS = {"secret", "password", "passwd", "pwd", "token", "signature", "sig", "credential", "credentials",
+                "sas", "apikey", "auth", "authorization"}
+#: First words of names ending in ``key`` / ``id`` that are credentials (``key`` alone, ``access_key``,
+#: ``aws_access_key_id``, ``account_key``, ``private_key_id``); ``video_key`` is not one.
+_KEY_OWNERS = {"access", "secret", "api", "account", "private", "aws", "client", "storage"}
+_USERINFO = re.compile(r"(?P<scheme>\b[A-Za-z][A-Za-z0-9+.-]*://)(?P<user>[^@\s\"']+)@")
+_QUERY = re.compile(r"(?P<name>[?&;](?P<key>[A-Za-z0-9_.-]+)=)(?P<value>[^&;#\s\"']+)")
+_PAIR = re.compile(r"(?P<name>[\"'](?P<key>[A-Za-z0-9_.-]+)[\"']\s*:\s*[\"'])(?P<value>[^\"']*)(?P<quote>[\"'])")
+#: Secret values met this run (storage options, environment variables), masked wherever they appear in a line.
+_KNOWN: set[str] = set()
+#: Environment variables whose values are credentials (boto, gcsfs, azure, Hugging Face).
+SECRET_VARIABLES = ("AWS_SECRET_ACCESS_KEY", "AWS_SESSION_TOKEN", "AWS_SECURITY_TOKEN", "AZURE_STORAGE_KEY",
+                    "AZURE_STORAGE_SAS_TOKEN", "AZURE_STORAGE_CONNECTION_STRING", "HF_TOKEN", "GOOGLE_OAUTH_TOKEN")
+
+
+def is_secret_name(name: str) -> bool:
+    """Whether an option or query parameter called `name` holds a secret (`SECRET_WORDS`, `_KEY_OWNERS`)."""
+    words = [w.lower() for w in re.split(r"[_.\-\s]+|(?<=[a-z])(?=[A-Z])", name) if w]
+    if not words:
+        return False
+    return (bool(SECRET_WORDS & set(words)) or words == ["key"]
+            or (len(words) > 1 and words[-1] in ("key", "id") and words[0] in _KEY_OWNERS))
+
+
+def remember_secrets(options: Any) -> None:
+    """Note the secret values of storage options (a dict, nested dicts and lists too), so that `mask_secrets`
+    masks them wherever they show up (an error message quoting a request, a traceback)."""
+    if isinstance(options, Mapping):
+        for name, value in options.items():
+            if isinstance(value, str) and is_secret_name(str(name)) and len(value) >= 4:
+                _KNOWN.add(value)
+            else:
+                remember_secrets(value)
+    elif isinstance(options, (list, tuple)):
+        for value in options:
+            remember_secrets(value)
+
+
+def remember_url(url: str) -> None:
+    """Note the password of a URL (``scheme://user:password@host``) as a secret, and each ``/``-separated piece of it
+    too: a password holding a ``/`` is split there by URL parsers, whose errors then quote a piece."""
+    for match in _USERINFO.finditer(str(url)):
+        password = match["user"].partition(":")[2]  # the user name is not a secret (and may be any word)
+        if len(password) >= 4:
+            _KNOWN.add(password)
+        _KNOWN.update(piece for piece in password.split("/") if len(piece) >= 6)
+
+
+def forget_secrets() -> None:
+    """Forget the secret values noted so far (`remember_secrets`, `remember_url`): each CLI run notes its own."""
+    _KNOWN.clear()
+
+
+def mask_secrets(text: str) -> str:
+    """`text` with its secrets replaced by `MASK`: a URL's credentials (``s3://key:secret@bucket`` ->
+    ``s3://***@bucket``), secret query parameters (``?X-Amz-Signature=***``), secret ``"name": "value"`` pairs
+    (storage options as JSON or a dict), and every secret value seen this run (`remember_secrets`, the variables
+    of `SECRET_VARIABLES`)."""
+    if not isinstance(text, str) or not text:
+        return text
+    text = _USERINFO.sub(lambda m: f"{m['scheme']}{MASK}@", text)
+    text = _QUERY.sub(lambda m: m["name"] + (MASK if is_secret_name(m["key"]) else m["value"]), text)
+    text = _PAIR.sub(lambda m: m["name"] + (MASK if is_secret_name(m["key"]) else m["value"]) + m["quote"], text)
+    known = _KNOWN | {os.environ[v] for v in SECRET_VARIABLES if len(os.environ.get(v, "")) >= 4}
+    for value in sorted(known, key=len, reverse=True):
+        text = text.replace(value, MASK)
+    return text
+
+
+def masked_record(value: Any) -> Any:
+    """A JSON-able record (a saved config, a summary) with `mask_secrets` applied to every string in it, and the
+    values of secret-named keys replaced by `MASK`."""
+    if isinstance(value, Mapping):
+        return {key: MASK if isinstance(item, str) and item and is_secret_name(str(key)) else masked_record(item)
+                for key, item in value.items()}
+    if isinstance(value, list | tuple):
+        return type(value)(masked_record(item) for item in value)
+    return mask_secrets(value) if isinstance(value, str) else value
+
+
 def holds_policy_checkpoint(path: str | os.PathLike) -> bool:
     """Whether folder `path` holds a policy checkpoint (`narrated train-policy`: its config.json names an
     ``obs_mode``), read without loading it: reward-checkpoint options refuse one before any work."""
@@ -466,6 +552,24 @@ PATH_RULES: dict[str, tuple[str, str]] = {
 }
 
 
+#: URL schemes that cannot hold an output: fsspec opens them, but what is written there does not outlive the command
+#: or cannot be written at all.
+UNWRITABLE_SCHEMES: dict[str, str] = {
+    "memory": "keeps files in this process's memory only: they vanish when the command exits",
+    **{scheme: "is read-only (fsspec reads it but cannot write it)" for scheme in (
+        "http", "https", "github", "git", "zip", "tar", "libarchive", "data", "reference", "ftp+ro")},
+}
+
+
+def output_url(name: str, url: str) -> None:
+    """Raise `PathError` if store URL `url` cannot hold an output (`UNWRITABLE_SCHEMES`)."""
+    scheme = url.split("://", 1)[0].lower()
+    for part in re.split(r"::|\+", scheme):  # "simplecache::memory://": the store under a cache counts
+        if part in UNWRITABLE_SCHEMES:
+            raise PathError(f"{flag(name)} {mask_secrets(url)}: a {part}:// store {UNWRITABLE_SCHEMES[part]}; write "
+                            "to a local folder or a persistent store (s3://, gs://, file://)")
+
+
 def check_paths(config: Any) -> None:
     """Check the config's path fields named in `PATH_RULES`; raise `PathError` on the first bad one."""
     import dataclasses
@@ -483,6 +587,9 @@ def check_paths(config: Any) -> None:
         if str(value).startswith("file://"):  # a local folder as a URL (narrated.storage)
             value = Path(str(value)[len("file://"):])
         elif "://" in str(value):  # a store URL: the store checks it when the command opens it
+            remember_url(str(value))
+            if rule[0] == "out":
+                output_url(field.name, str(value))
             continue
         kind, hint = rule
         if kind == "out":

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol, get_args
@@ -138,11 +139,17 @@ class RayExecutor:
             kwargs: dict[str, Any] = {"log_to_driver": False, "ignore_reinit_error": True}
             if self.address is None:
                 kwargs.update(num_cpus=self.workers, include_dashboard=False, _node_ip_address="127.0.0.1")
+            if self.address not in (None, "auto", "local"):
+                _check_reachable(self.address)
             try:
                 ray.init(address=self.address or "local", **kwargs)  # "local": never join a stray cluster
-            except ConnectionError as error:
+            except (ConnectionError, TimeoutError) as error:
                 raise ConfigError(f"--ray-address {self.address}: no Ray cluster answered ({error}); start one "
                                   "with `ray start --head`, or leave --ray-address out for a local Ray") from None
+            except (ValueError, RuntimeError) as error:  # an address Ray cannot use, a version mismatch, ...
+                detail = " ".join(str(error).split())[:300]
+                raise ConfigError(f"--ray-address {self.address}: Ray cannot connect there ({detail}); give auto, "
+                                  "HOST:PORT of the head node or ray://HOST:10001") from None
             self._owns = True
         return self
 
@@ -196,7 +203,45 @@ def make_executor(executor: ExecutorKind = "local", workers: int = 1, ray_addres
     check_executor(executor, ray_address)
     if executor == "local":
         return LocalExecutor(workers, maxtasksperchild=maxtasksperchild)
-    return RayExecutor(ray_address or os.environ.get("NARRATED_RAY_ADDRESS") or None, workers)
+    address = ray_address or os.environ.get(RAY_ADDRESS_ENV) or None
+    if not ray_address and address:
+        check_ray_address(address, f"${RAY_ADDRESS_ENV}")
+    return RayExecutor(address, workers)
+
+
+#: Environment variable giving the Ray address of commands run without --ray-address.
+RAY_ADDRESS_ENV = "NARRATED_RAY_ADDRESS"
+_HOST = r"(?:\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9](?:[A-Za-z0-9.-]{0,252}[A-Za-z0-9])?)"
+_RAY_ADDRESS = re.compile(rf"^(?:ray://)?(?P<host>{_HOST}):(?P<port>\d{{1,5}})$")
+
+
+#: Seconds to wait for a Ray head node to accept a connection (Ray itself retries a dead address for minutes).
+CONNECT_TIMEOUT_S = 10.0
+
+
+def _check_reachable(address: str) -> None:
+    """Raise `ConfigError` unless something accepts a TCP connection at `address` (``[ray://]HOST:PORT``) within
+    `CONNECT_TIMEOUT_S`."""
+    import socket
+
+    host, port = address.removeprefix("ray://").rsplit(":", 1)
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=CONNECT_TIMEOUT_S).close()
+    except OSError as error:
+        reason = "timed out" if isinstance(error, TimeoutError) else (error.strerror or str(error))
+        raise ConfigError(f"--ray-address {address}: no Ray cluster answered ({reason}); start one with `ray start "
+                          "--head` (or check the host and port), or leave --ray-address out for a local Ray") from None
+
+
+def check_ray_address(address: str, what: str = "--ray-address") -> None:
+    """Raise `ConfigError` unless `address` is one Ray's ``init`` takes: ``auto``, ``local``, ``HOST:PORT`` (the head
+    node's GCS port, 6379 by default) or ``ray://HOST:PORT`` (Ray Client, 10001 by default), PORT in 1..65535."""
+    if address in ("auto", "local"):
+        return
+    match = _RAY_ADDRESS.match(address)
+    if match is None or not 1 <= int(match["port"]) <= 65535:
+        raise ConfigError(f"{what} {address!r} is not a Ray address; give auto, HOST:PORT of the head node (e.g. "
+                          "10.0.0.5:6379) or ray://HOST:10001 for Ray Client")
 
 
 def check_executor(executor: str, ray_address: str | None, gpus_per_run: float = 0.0) -> None:
@@ -206,6 +251,8 @@ def check_executor(executor: str, ray_address: str | None, gpus_per_run: float =
         raise ConfigError(f"--executor {executor!r} is not one of {', '.join(EXECUTORS)}; choose one of them")
     if ray_address and executor != "ray":
         raise ConfigError("--ray-address is given but --executor is local; add --executor ray or drop it")
+    if ray_address:
+        check_ray_address(ray_address)
     check_gpus(executor, gpus_per_run)
 
 

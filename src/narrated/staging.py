@@ -15,7 +15,7 @@ import uuid
 from pathlib import Path
 from typing import Any
 
-from narrated.errors import ConfigError, PathError
+from narrated.errors import ConfigError, PathError, mask_secrets, output_url
 from narrated.storage import Store, is_remote, local_folder, parse_options
 
 #: Environment variable with the fsspec options (JSON) of store URLs given to commands without
@@ -121,13 +121,14 @@ def _download(store: Store, listing: dict[str, dict[str, Any]], parent: Path) ->
         for rel, info in sorted(listing.items()):
             local = partial / rel
             if not local.resolve().is_relative_to(partial.resolve()):
-                raise PathError(f"{store.url}: the key {rel!r} leads outside the folder; refusing to copy it")
+                raise PathError(mask_secrets(f"{store.url}: the key {rel!r} leads outside the folder; refusing to "
+                                             "copy it"))
             store.get(rel, local)
             size, md5 = info.get("size"), _plain_md5(info)
             if (size is not None and local.stat().st_size != size) or (
                     md5 is not None and hashlib.md5(local.read_bytes()).hexdigest() != md5):
-                raise PathError(f"{store.url}/{rel} changed while it was being copied (size or checksum differs "
-                                "from the listing); run the command again")
+                raise PathError(mask_secrets(f"{store.url}/{rel} changed while it was being copied (size or checksum "
+                                             "differs from the listing); run the command again"))
     except BaseException:  # a failed copy leaves nothing (a killed one: `_remove_stale_partials`)
         shutil.rmtree(partial, ignore_errors=True)
         raise
@@ -165,8 +166,8 @@ def fetch(location: str | os.PathLike | None, options: dict[str, Any] | str | No
     store = Store(url, _options(options))
     listing = {rel: info for rel, info in store.listing(fresh=True).items() if not _is_temporary(rel)}
     if not listing:
-        raise PathError(f"{what} {url}: the store holds nothing there; check the URL (bucket and folder) or "
-                        "write it first (e.g. `narrated generate --out URL`)")
+        raise PathError(mask_secrets(f"{what} {url}: the store holds nothing there; check the URL (bucket and folder) "
+                                     "or write it first (e.g. `narrated generate --out URL`)"))
     parent = cache_root() / "stores" / _key(url)
     final = parent / _digest(listing)
     if final.is_dir():
@@ -215,6 +216,7 @@ class Staged:
 
     def __init__(self, location: str, options: dict[str, Any] | str | None = None, what: str = "--out") -> None:
         self.url = str(location).rstrip("/")
+        output_url(what.removeprefix("--").replace("-", "_"), self.url)
         self.options = _options(options)
         self.what = what
         # <cache>/outputs/<url key>/<the URL's last part>: the folder has the name the URL gives it.
@@ -279,6 +281,6 @@ def staged(location: str | os.PathLike, options: dict[str, Any] | str | None = N
             return
         stage = Staged(str(location), options, what)
         yield stage.prepare()
-        print(f"{stage.url}: uploaded {stage.finish(last)} files (written in {stage.folder})")
+        print(mask_secrets(f"{stage.url}: uploaded {stage.finish(last)} files (written in {stage.folder})"))
 
     return manage()

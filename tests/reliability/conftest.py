@@ -9,6 +9,7 @@ A case then asserts the exact behaviour: exit code, exactly one stderr line of t
 from __future__ import annotations
 
 import shutil
+from pathlib import Path
 
 import pytest
 from reliability_harness import Outcome, snapshot
@@ -63,3 +64,14 @@ def paths(tmp_path, tiny_dataset) -> dict[str, str]:
     return {"copy": str(copy), "data": str(tiny_dataset), "file": str(a_file), "reward": str(DEFAULT_CHECKPOINT),
             "video": str(video), "vtt": str(transcript), "missing": str(tmp_path / "work" / "missing"),
             "vid": video.stem, "policy": str(DEFAULT_POLICY)}
+
+
+@pytest.fixture
+def clip(tmp_path, tiny_dataset) -> dict[str, str]:
+    """What the input and store cases need, without the checkpoints `paths` imports: the dataset, one of its
+    videos (and its id), a one-cue WebVTT transcript in the working folder."""
+    video = next((Path(tiny_dataset) / "videos").iterdir())
+    transcript = tmp_path / "work" / "talk.vtt"
+    transcript.parent.mkdir(exist_ok=True)
+    transcript.write_text("WEBVTT\n\n1\n00:00:00.000 --> 00:00:01.000\nput the duck in the box\n")
+    return {"data": str(tiny_dataset), "video": str(video), "vid": video.stem, "vtt": str(transcript)}

@@ -1,4 +1,4 @@
-"""Transcripts in other encodings, pipes and absurd shapes; output paths at their limits (long names, ``--out .``,
+"""Transcripts in other encodings, pipes and absurd shapes; output clip at their limits (long names, ``--out .``,
 symbolic links, the umask, console markup). Issue 24 items 5 and 6."""
 
 from __future__ import annotations
@@ -130,111 +130,112 @@ def test_a_pipe_of_no_known_format_is_one_line(tmp_path):
     thread.join()
 
 
-def test_ingest_reads_a_utf16_transcript_from_a_pipe(cli, paths, tmp_path):
+def test_ingest_reads_a_utf16_transcript_from_a_pipe(cli, clip, tmp_path):
     pipe = tmp_path / "work" / "talk.vtt.pipe"
     os.mkfifo(pipe)
     thread = _writer(pipe, VTT.encode("utf-16-le"), delay=0.5)
-    outcome = cli(["ingest", paths["video"], "--transcript", str(pipe), "--out", "ing"])
+    outcome = cli(["ingest", clip["video"], "--transcript", str(pipe), "--out", "ing"])
     thread.join()
     assert outcome.code == 0, outcome.err
-    assert "put the duck in the red box" in (tmp_path / "work" / "ing" / "narration").glob("*.vtt").__next__().read_text()
+    narration = next((tmp_path / "work" / "ing" / "narration").glob("*.vtt"))
+    assert "put the duck in the red box" in narration.read_text()
 
 
-def test_ingest_refuses_a_socket_as_transcript(cli, paths, tmp_path):
+def test_ingest_refuses_a_socket_as_transcript(cli, clip, tmp_path):
     import socket
 
     where = tmp_path / "work" / "s.vtt"
     with socket.socket(socket.AF_UNIX) as server:
         server.bind(str(where))
-        outcome = cli(["ingest", paths["video"], "--transcript", str(where), "--out", "ing"])
+        outcome = cli(["ingest", clip["video"], "--transcript", str(where), "--out", "ing"])
     assert_one_line_error(outcome, "ingest", 2, "is not a file (a socket")
 
 
 @pytest.mark.parametrize("case", ["deep-json", "binary-nul"])
-def test_ingest_of_a_damaged_transcript_is_one_line_and_writes_nothing(case, cli, paths, tmp_path):
+def test_ingest_of_a_damaged_transcript_is_one_line_and_writes_nothing(case, cli, clip, tmp_path):
     name, data, message = BAD_TRANSCRIPTS[case]
     path = tmp_path / "work" / name
     path.write_bytes(data)
-    outcome = cli(["ingest", paths["video"], "--transcript", str(path), "--out", "ing"])
+    outcome = cli(["ingest", clip["video"], "--transcript", str(path), "--out", "ing"])
     assert_one_line_error(outcome, "ingest", 2, message)
     assert not (tmp_path / "work" / "ing").exists()
 
 
-# ----------------------------------------------------------------------------------------------- paths
+# ----------------------------------------------------------------------------------------------- clip
 
 
-def _ingest(cli, paths, out: str, *extra: str):
-    return cli(["ingest", paths["video"], "--transcript", paths["vtt"], "--out", out, *extra])
+def _ingest(cli, clip, out: str, *extra: str):
+    return cli(["ingest", clip["video"], "--transcript", clip["vtt"], "--out", out, *extra])
 
 
 @pytest.mark.parametrize("length", [200, 240, 255])
-def test_a_long_legal_out_name_gets_a_staging_folder_that_fits(length, cli, paths, tmp_path):
+def test_a_long_legal_out_name_gets_a_staging_folder_that_fits(length, cli, clip, tmp_path):
     name = ("n" * length)[:length]
-    outcome = _ingest(cli, paths, name)
+    outcome = _ingest(cli, clip, name)
     assert outcome.code == 0, outcome.err
     assert (tmp_path / "work" / name / "meta" / "info.json").is_file()
-    assert _ingest(cli, paths, name, "--overwrite").code == 0  # the ".replaced" name fits as well
-    assert sorted(p.name for p in (tmp_path / "work").iterdir()) == sorted([name, "a_file.txt", "talk.vtt"])
+    assert _ingest(cli, clip, name, "--overwrite").code == 0  # the ".replaced" name fits as well
+    assert sorted(p.name for p in (tmp_path / "work").iterdir()) == sorted([name, "talk.vtt"])
 
 
-def test_a_long_non_ascii_name_is_cut_on_a_character(cli, paths, tmp_path):
+def test_a_long_non_ascii_name_is_cut_on_a_character(cli, clip, tmp_path):
     from narrated.folders import NAME_MAX, hidden_name
 
     name = "ä" * 127  # 254 bytes
     prefix = hidden_name(name, "ingest", 8)
     assert len(prefix.encode()) + 8 <= NAME_MAX
     prefix.encode().decode()  # whole characters
-    assert _ingest(cli, paths, name).code == 0
+    assert _ingest(cli, clip, name).code == 0
     assert (tmp_path / "work" / name / "meta" / "info.json").is_file()
 
 
-def test_out_dot_in_an_empty_folder_works_and_keeps_the_folder(cli, paths, tmp_path, monkeypatch):
+def test_out_dot_in_an_empty_folder_works_and_keeps_the_folder(cli, clip, tmp_path, monkeypatch):
     here = tmp_path / "empty"
     here.mkdir()
     inode = here.stat().st_ino
     monkeypatch.chdir(here)
-    outcome = _ingest(cli, paths, ".")
+    outcome = _ingest(cli, clip, ".")
     assert outcome.code == 0, outcome.err
     assert here.stat().st_ino == inode  # the user's shell is still in it
     assert (here / "meta" / "info.json").is_file()
     assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []
-    again = _ingest(cli, paths, ".", "--overwrite")
+    again = _ingest(cli, clip, ".", "--overwrite")
     assert again.code == 0, again.err
     assert here.stat().st_ino == inode and (Path.cwd() / "meta" / "info.json").is_file()
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
 
 
-def test_out_dot_in_a_folder_that_holds_files_is_refused(cli, paths, tmp_path, monkeypatch):
+def test_out_dot_in_a_folder_that_holds_files_is_refused(cli, clip, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path / "work")
-    outcome = _ingest(cli, paths, ".")
+    outcome = _ingest(cli, clip, ".")
     assert_one_line_error(outcome, "ingest", 2, "already holds files")
 
 
-def test_overwrite_of_a_symlinked_out_replaces_its_target_and_keeps_the_link(cli, paths, tmp_path):
+def test_overwrite_of_a_symlinked_out_replaces_its_target_and_keeps_the_link(cli, clip, tmp_path):
     work = tmp_path / "work"
-    assert _ingest(cli, paths, "real").code == 0
+    assert _ingest(cli, clip, "real").code == 0
     (work / "link").symlink_to(work / "real")
-    outcome = _ingest(cli, paths, "link", "--overwrite", "--video-id", "again")
+    outcome = _ingest(cli, clip, "link", "--overwrite", "--video-id", "again")
     assert outcome.code == 0, outcome.err
     assert (work / "link").is_symlink() and (work / "real" / "videos" / "again.mp4").is_file()
-    assert not (work / "real" / "videos" / f"{paths['vid']}.mp4").exists()
+    assert not (work / "real" / "videos" / f"{clip['vid']}.mp4").exists()
     assert [p.name for p in work.iterdir() if p.name.startswith(".")] == []
 
 
-def test_a_symlinked_out_to_an_empty_folder_elsewhere(cli, paths, tmp_path):
+def test_a_symlinked_out_to_an_empty_folder_elsewhere(cli, clip, tmp_path):
     elsewhere = tmp_path / "disk" / "target"
     elsewhere.mkdir(parents=True)
     (tmp_path / "work" / "link").symlink_to(elsewhere)
-    outcome = _ingest(cli, paths, "link")
+    outcome = _ingest(cli, clip, "link")
     assert outcome.code == 0, outcome.err
     assert (elsewhere / "meta" / "info.json").is_file() and (tmp_path / "work" / "link").is_symlink()
 
 
 @pytest.mark.parametrize("mask", [0o022, 0o002, 0o077])
-def test_output_folders_and_files_follow_the_umask(mask, cli, paths, tmp_path):
+def test_output_folders_and_files_follow_the_umask(mask, cli, clip, tmp_path):
     old = os.umask(mask)
     try:
-        outcome = _ingest(cli, paths, "ing")
+        outcome = _ingest(cli, clip, "ing")
     finally:
         os.umask(old)
     assert outcome.code == 0, outcome.err

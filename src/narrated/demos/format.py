@@ -36,7 +36,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from narrated.errors import NarratedError
+from narrated.errors import NarratedError, masked_record
 from narrated.folders import created_mode
 
 #: 2: simulated frames record the robot: ``gripper_state`` (x, y, z of the fingertips in m, finger opening
@@ -88,9 +88,10 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
 
 
 def write_json(path: str | os.PathLike, data: Any) -> None:
-    """Write `data` as indented JSON, atomically."""
+    """Write `data` as indented JSON, atomically, its secrets masked (`narrated.errors.masked_record`: a store URL's
+    credentials, secret-named options), since records such as a run's config are shared with the data."""
     with atomic_path(path) as tmp:
-        tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+        tmp.write_text(json.dumps(masked_record(data), indent=2, sort_keys=True) + "\n", encoding="utf-8")
 
 
 def write_info(root: str | os.PathLike, info: dict[str, Any]) -> None:

@@ -35,7 +35,7 @@ from narrated.demos.perform import (  # noqa: F401  (speak_cues, write_video_rec
     write_video_record,
 )
 from narrated.demos.video_io import VideoError, verify_video
-from narrated.errors import PathError, flag
+from narrated.errors import PathError, flag, mask_secrets
 from narrated.executors import Resources, make_executor
 from narrated.seeds import EVAL_SEED_BASE  # noqa: F401  (re-exported)
 from narrated.sim import TabletopScene
@@ -47,7 +47,8 @@ def run(config: Config) -> None:
     """Generate the dataset and print a summary."""
     summary = generate_dataset(config)
     Console().print(
-        f"[bold]{escape(str(config.out))}[/]: {summary['videos']} videos, {summary['demonstrations']} demonstrations, "
+        f"[bold]{escape(mask_secrets(str(config.out)))}[/]: {summary['videos']} videos, "
+        f"{summary['demonstrations']} demonstrations, "
         f"{summary['frames']} frames; {summary['success_rate']:.1%} end in the narrated relation "
         f"({summary['failed']} failed, {summary['dropped']} dropped after re-planning, "
         f"{summary['replanned']} re-planned); {summary['skipped']} videos already done"
