@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 from rich.console import Console
 
-from narrated.cachekeys import settings_digest, source_digest
+from narrated.cachekeys import code_digest, settings_digest
 from narrated.config.benchmark_reward_quality import VALIDATION_SEED_SHIFT, Config
 from narrated.demos.format import atomic_path, write_json
 from narrated.goals import RELATIONS
@@ -58,13 +58,9 @@ ANCHORS: dict[str, str] = {
     "Kendall tau (dense)": "Robometer 0.64",
 }
 
-#: The code that makes each held-out set: part of its cache name, so that editing it makes the set again.
-SET_SOURCES = {
-    "demos": ("narrated.sim", "narrated.reward.quality.demos", "narrated.goals"),
-    "near_miss": ("narrated.sim", "narrated.reward.quality.near_miss", "narrated.reward.scenes", "narrated.goals"),
-    "rollouts": ("narrated.sim", "narrated.policy.ranking", "narrated.policy.envs", "narrated.policy.observations",
-                 "narrated.policy.checkpoint", "narrated.policy.nets", "narrated.goals"),
-}
+#: The function that makes each held-out set: the code it reaches (`narrated.cachekeys.code_digest`) is part of
+#: the set's cache name, so that editing it makes the set again.
+SET_BUILDERS = {"demos": held_out_tracks, "near_miss": build_near_miss, "rollouts": collect_rollouts}
 
 
 @dataclass
@@ -85,7 +81,7 @@ def _seeds(config: Config) -> tuple[int, int]:
 
 def _cache_file(config: Config, kind: str, split: str, count: int, suffix: str) -> Path:
     stem = f"quality_{kind}_{split}_{count}_seed{config.seed}{'_val' if config.validation else ''}"
-    tag = settings_digest({"stem": stem, "source": source_digest(*SET_SOURCES[kind])})[:10]
+    tag = settings_digest({"stem": stem, "source": code_digest(SET_BUILDERS[kind])})[:10]
     return Path(config.cache) / f"{stem}_{tag}.{suffix}"
 
 

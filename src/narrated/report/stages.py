@@ -1,11 +1,12 @@
 """Cached pipeline stages: each stage's output folder is keyed by its configuration and its code.
 
 A stage's folder holds ``stage.json`` once it has finished, with the key (a hash of its parameters,
-the source of the modules that make it (`Stage.sources`), the keys of the stages it reads, and the
-narrated version), its wall time and its results. Running a pipeline again skips every stage whose
-``stage.json`` key matches; a stage that was interrupted (its folder exists without a matching
-``stage.json``) is wiped and restarted; ``force`` redoes named stages. A stage may return a dataclass
-(`Stage.result_type`): it is stored as JSON and given back as that type, cached or not.
+the code its `Stage.run` reaches through imports (`narrated.cachekeys.code_digest`), the keys of the
+stages it reads, and the narrated version), its wall time and its results. Running a pipeline again
+skips every stage whose ``stage.json`` key matches; a stage that was interrupted (its folder exists
+without a matching ``stage.json``) is wiped and restarted; ``force`` redoes named stages. A stage may
+return a dataclass (`Stage.result_type`): it is stored as JSON and given back as that type, cached or
+not.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from narrated.cachekeys import plain, settings_digest, source_digest
+from narrated.cachekeys import Entry, code_digest, plain, settings_digest
 from narrated.demos.format import atomic_path
 from narrated.errors import ConfigError
 
@@ -54,7 +55,9 @@ class Stage:
         estimate_s: expected wall time, for the time-left display before it has run.
         locations: top-level names of dict `params` that say where files are (a cache folder), not what the
             stage makes: left out of the key, so a copied or moved output folder keeps its cached stages.
-        sources: modules (or packages) whose source code is part of the key: editing them re-runs the stage.
+        sources: code it runs besides what `run` reaches (functions or module names; see
+            `narrated.cachekeys.code_digest`): the code `run` and these reach is part of the key, so editing it
+            re-runs the stage. Nothing is listed by hand for `run` itself.
         result_type: the dataclass `run` returns, rebuilt from ``stage.json`` when the stage is cached.
     """
 
@@ -64,7 +67,7 @@ class Stage:
     depends: tuple[str, ...] = ()
     estimate_s: float = 60.0
     locations: tuple[str, ...] = ()
-    sources: tuple[str, ...] = ()
+    sources: tuple[Entry, ...] = ()
     result_type: type | None = None
 
 
@@ -85,10 +88,14 @@ def _settings(params: Any, locations: tuple[str, ...] = ()) -> Any:
     return params
 
 
-def stage_key(stage: Stage, upstream: dict[str, str], version: str) -> str:
-    """The cache key of a stage: hash of its parameters, its code, its inputs' keys and the version."""
+def stage_key(stage: Stage, upstream: dict[str, str], version: str, root: str | Path | None = None) -> str:
+    """The cache key of a stage: hash of its parameters, its code, its inputs' keys and the version.
+
+    `root` is the folder holding the narrated source to read (default: the one imported), for tests that edit
+    a copy.
+    """
     return settings_digest({"params": _settings(stage.params, stage.locations), "upstream": upstream,
-                            "version": version, "source": source_digest(*stage.sources) if stage.sources else ""})
+                            "version": version, "source": code_digest(stage.run, *stage.sources, root=root)})
 
 
 def run_pipeline(

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from narrated.cachekeys import settings_digest, source_digest
+from narrated.cachekeys import Entry, code_digest, settings_digest
 from narrated.config.benchmark_rewards import Config
 from narrated.demos.format import FORMAT_VERSION
 from narrated.demos.generate import Config as GenerateConfig
@@ -40,21 +40,20 @@ from narrated.seeds import reward_benchmark_video_seed
 ROWS = ("Pretrained", "RandomNeg", "HardNeg", "HardNeg-scratch", "Rule (2D boxes)")
 
 
-#: The code that makes a generated dataset, a static image set and the benchmark images: part of their cache
-#: names, so that editing it makes them again (whole packages: over-inclusive rather than stale).
-DATASET_SOURCES = ("narrated.demos", "narrated.sim", "narrated.language", "narrated.goals")
-IMAGE_SOURCES = ("narrated.reward.static", "narrated.reward.scenes", "narrated.reward.evaluation", "narrated.sim",
-                 "narrated.goals")
+#: The functions that make a generated dataset and the image sets (static and benchmark): the code they reach
+#: (`narrated.cachekeys.code_digest`) is part of their cache names, so that editing it makes them again.
+DATASET_BUILDERS: tuple[Entry, ...] = (generate_dataset,)
+IMAGE_BUILDERS: tuple[Entry, ...] = (build_static_set, build_benchmark)
 
 
-def cache_tag(settings, sources: tuple[str, ...]) -> str:
-    """A short tag of the settings and of the source code that make a cached file: part of its name."""
-    return settings_digest({"settings": settings, "source": source_digest(*sources)})[:10]
+def cache_tag(settings, builders: tuple[Entry, ...]) -> str:
+    """A short tag of the settings and of the code that makes a cached file: part of its name."""
+    return settings_digest({"settings": settings, "source": code_digest(*builders)})[:10]
 
 
 def image_file(cache: Path, stem: str) -> Path:
-    """The cache file of an image set named `stem` (its settings) made by the current `IMAGE_SOURCES`."""
-    return Path(cache) / f"{stem}_{cache_tag(stem, IMAGE_SOURCES)}.npz"
+    """The cache file of an image set named `stem` (its settings) made by the current `IMAGE_BUILDERS`."""
+    return Path(cache) / f"{stem}_{cache_tag(stem, IMAGE_BUILDERS)}.npz"
 
 
 def cached_examples(path: Path, build):
@@ -69,7 +68,7 @@ def cached_examples(path: Path, build):
 def demonstration_dataset(cache: Path, videos: int, seed: int, progress: bool) -> Path:
     """A generated training dataset of `videos` videos from seeds ``1000 * seed ...`` (cached)."""
     config = GenerateConfig(out=Path("."), videos=videos, seed=reward_benchmark_video_seed(seed))
-    tag = cache_tag({"generate": config, "format": FORMAT_VERSION}, DATASET_SOURCES)
+    tag = cache_tag({"generate": config, "format": FORMAT_VERSION}, DATASET_BUILDERS)
     out = Path(cache) / f"nvd_seen_{videos}v_seed{seed}_{tag}"
     if not (out / "frames.parquet").is_file():
         generate_dataset(replace(config, out=out), progress=progress)
