@@ -66,17 +66,6 @@ from narrated.reward.quality.figures import draw_confusion, draw_progress_curves
 from narrated.reward.quality.near_miss import retrieval_precision
 from narrated.reward.report import write_outputs
 
-#: The modules whose code decides each stage's output (part of its cache key: editing them re-runs it).
-SOURCES = {
-    "data": ("narrated.sim", "narrated.language", "narrated.goals", "narrated.demos.generate", "narrated.demos.format"),
-    "rewards": ("narrated.reward", "narrated.sim", "narrated.language", "narrated.goals"),
-    "figures": ("narrated.reward.figures",),
-    "quality": ("narrated.policy", "narrated.reward", "narrated.sim", "narrated.language", "narrated.goals",
-                "narrated.demos", "narrated.config.benchmark_reward_quality"),
-    "policies": ("narrated.policy", "narrated.sim", "narrated.reward", "narrated.language", "narrated.goals"),
-    "relations": ("narrated.policy", "narrated.sim", "narrated.reward", "narrated.language", "narrated.goals"),
-    "report": (),
-}
 #: Data (not code) that decides a stage's output: its files' digest is part of the key. The quality stage
 #: measures the shipped reward checkpoint and ranks rollouts of the shipped policy.
 DATA = {"quality": (DEFAULT_CHECKPOINT, DEFAULT_POLICY)}
@@ -151,7 +140,7 @@ def build_stages(config: Config, budget: Budget | None = None):
     return [Stage(name, partial(runners[name], parts[name], shared),
                   {"budget": parts[name], "seed": config.seed, "mode": budget.name}
                   | ({"data": files_digest(*DATA[name])} if name in DATA else {}), depends[name],
-                  ESTIMATES_S[name] * scale, sources=SOURCES[name], result_type=results[name])
+                  ESTIMATES_S[name] * scale, result_type=results[name])
             for name in STAGES]
 
 
