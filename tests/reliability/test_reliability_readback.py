@@ -142,3 +142,64 @@ def test_an_unknown_video_id_is_named_as_unknown(tiny_dataset):
     for call in (data.read_frames, data.narration, data.video_path, data.episode):
         with pytest.raises(DatasetError, match=rf"no video 'nope' in .*; it has {data.video_ids[0]}"):
             call("nope")
+
+
+# ------------------------------------------------------------------ resume refuses changed settings (item 10)
+
+def _tiny_run(tmp_path, **overrides):
+    from narrated.config.train_policy import Config
+
+    settings = {"timesteps": 20, "learning_starts": 10, "batch_size": 8, "checkpoint_every": 10, "name": "r",
+                "output": tmp_path / "pol", "runs_dir": tmp_path / "runs", "progress": False} | overrides
+    return Config(**settings)
+
+
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory):
+    """A finished tiny train-policy run (its resume checkpoint kept), copied by each test that changes it."""
+    from narrated.policy.train import train
+
+    root = tmp_path_factory.mktemp("finished")
+    train(_tiny_run(root))
+    return root / "pol"
+
+
+@pytest.mark.parametrize(("flags", "named"), [
+    (("--reward", "learned"), "--reward oracle, not learned"),
+    (("--obs", "rgb", "--batch-size", "8"), "--obs object, not rgb"),
+    (("--gamma", "0.5", "--learning-rate", "0.01"), "--learning-rate 0.001, not 0.01 (and --gamma)"),
+    (("--no-shaped",), "--shaped True, not False"),
+    (("--seed", "3", "--name", "r"), "--seed 0, not 3"),
+])
+def test_a_resume_with_other_trained_settings_is_refused_before_work(flags, named, finished_run, tmp_path, cli):
+    import shutil
+
+    shutil.copytree(finished_run, tmp_path / "pol")
+    base = ["train-policy", "--output", str(tmp_path / "pol"), "--name", "r", "--runs-dir", str(tmp_path / "runs"),
+            "--timesteps", "20", "--learning-starts", "10", "--checkpoint-every", "10", "--batch-size", "8"]
+    outcome = cli([*base, *flags])
+    assert_one_line_error(outcome, "train-policy", 2, f"pol/r was trained with {named}")
+    assert "would mix two trainings" in outcome.lines[0]
+    assert not outcome.changed  # refused before any env, network or log
+
+
+def test_a_resume_with_more_timesteps_continues(finished_run, tmp_path):
+    import shutil
+
+    from narrated.policy.train import load_resume, resume_folder, train
+
+    shutil.copytree(finished_run, tmp_path / "pol")
+    train(_tiny_run(tmp_path, timesteps=30, eval_every=0, progress=False))
+    model = load_resume(resume_folder(tmp_path / "pol" / "r"), env=None, tensorboard_log=str(tmp_path / "tb"))
+    assert model.num_timesteps == 30
+
+
+def test_a_finished_policy_without_a_resume_checkpoint_is_not_replaced_by_other_settings(tmp_path):
+    from narrated.errors import ConfigError
+    from narrated.policy.train import train
+
+    train(_tiny_run(tmp_path, checkpoint_every=0))
+    (tmp_path / "pol" / "r" / "run.json").unlink()  # as a run of an older narrated left it: config.json only
+    with pytest.raises(ConfigError, match=r"trained with --reward oracle, not learned \(config.json\); replacing "):
+        train(_tiny_run(tmp_path, checkpoint_every=0, reward="learned"))
+    train(_tiny_run(tmp_path, checkpoint_every=0, timesteps=25))  # the same settings: trained again, as before

@@ -25,6 +25,7 @@ from narrated.policy.checkpoint import PolicyCheckpointError, load_policy, save_
 from narrated.policy.envs.place import EPISODE_STEPS, PlaceObjectEnv
 from narrated.policy.evaluate import evaluate, sb3_actor
 from narrated.policy.nets import PaperDQN, RandomShiftReplayBuffer, policy_kwargs, policy_name
+from narrated.policy.resume import check_resumable
 from narrated.policy.table2b import evaluate_relations
 from narrated.seeds import train_env_seed
 from narrated.staging import staged
@@ -73,11 +74,12 @@ def train(config: Config, scorer=None, callbacks: list | None = None) -> TrainRe
         torch.set_num_threads(config.torch_threads)
     set_random_seed(config.seed)
     start = time.time()
+    out = Path(config.output) / config.run_name()
+    check_resumable(config, out, resumes=resume_folder(out) is not None)  # before any env or network is built
     factories = [make_env_fn(config, rank=i) for i in range(config.n_envs)]
     if scorer is not None:
         factories = [_with_scorer(config, scorer)]
     env = SubprocVecEnv(factories) if config.n_envs > 1 and scorer is None else DummyVecEnv(factories)
-    out = Path(config.output) / config.run_name()
     resume = resume_folder(out)
     stamp = time.strftime("%Y%m%d-%H%M%S")
     log_dir = Path(config.runs_dir) / f"train-policy__{config.run_name()}__{config.seed}__{stamp}"
