@@ -27,10 +27,15 @@ def tiny_budget():
                                      instructions=("put the duck to the left of the book",)))
 
 
-def test_reproduce_smoke(tmp_path):
+def test_reproduce_smoke(tmp_path, capsys):
     config = reproduce.Config(out=tmp_path / "out")
     budget = tiny_budget()
     reproduce.run(config, budget)
+    # Standard output is not a terminal here: plain lines, one when each stage starts and one when it ends.
+    out = capsys.readouterr().out
+    for number, name in enumerate(reproduce.STAGES, 1):
+        assert f"[narrated] stage {number}/{len(reproduce.STAGES)} {name}: 0%, started, about " in out
+        assert f"[narrated] stage {number}/{len(reproduce.STAGES)} {name}: 100%, done in " in out
     index = tmp_path / "out" / "report" / "index.html"
     page = index.read_text()
     assert "Table 1" in page and "Table 2" in page and "ObjectPolicyNet" in page
@@ -46,6 +51,8 @@ def test_reproduce_smoke(tmp_path):
     assert records["policies"]["params"]["budget"]["benchmark"]["timesteps"] == 60  # the budget it ran
     # A second run finds every stage but the report cached, and reads their results back typed.
     reproduce.run(config, budget)
+    out = capsys.readouterr().out
+    assert out.count(": cached, about ") == len(reproduce.STAGES) - 1 and "report: 0%, started" in out
     again = {p.parent.name: json.loads(p.read_text()) for p in (tmp_path / "out" / "stages").glob("*/stage.json")}
     assert all(again[name]["wall_s"] == records[name]["wall_s"] for name in reproduce.STAGES if name != "report")
     # Another budget is another key: the changed stage and those after it run again.

@@ -45,6 +45,7 @@ from narrated.detect.video import detect_dataset
 from narrated.errors import plain_name
 from narrated.folders import check_out, staged_folder
 from narrated.language import ParseError, demonstration_goals
+from narrated.progressbar import PlainProgress, interactive
 
 
 class IngestError(DatasetError):
@@ -69,7 +70,12 @@ class VideoInfo:
 def run(config: Config) -> None:
     """Ingest and print a summary; on bad input, exit with a one-line error."""
     try:
-        summary = ingest(config)
+        if interactive():
+            summary = ingest(config)
+        else:  # a log: a line every 30 s through speech recognition and detection, which report nothing
+            with PlainProgress(desc=f"ingest {config.video}") as lines:
+                summary = ingest(config)
+                lines.note = f"{summary['n_frames']} frames"
     except DatasetError as error:
         raise SystemExit(f"narrated ingest: error: {error}") from None
     print(

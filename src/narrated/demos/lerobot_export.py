@@ -31,6 +31,7 @@ from narrated.demos.lerobot import (
     state_names,
 )
 from narrated.folders import check_out, staged_folder
+from narrated.progressbar import bar
 
 
 def write_lerobot(dataset: NVDDataset, root: Path, keyframe_interval: int | None = None) -> dict[str, Any]:
@@ -57,7 +58,7 @@ def write_lerobot(dataset: NVDDataset, root: Path, keyframe_interval: int | None
     episodes: list[dict[str, Any]] = []
     stats = _Stats()
     total = 0
-    for file_number, vid in enumerate(dataset.video_ids):
+    for file_number, vid in enumerate(bar(dataset.video_ids, desc="videos", unit="video")):
         chunk, file = divmod(file_number, CHUNKS_SIZE)
         table, rows = _video_rows(dataset, vid, found, tasks, len(episodes), total)
         _write_parquet(root / DATA_PATH.format(chunk_index=chunk, file_index=file), table)

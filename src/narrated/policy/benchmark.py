@@ -41,6 +41,7 @@ from narrated.policy.table2b import (
 )
 from narrated.policy.train import Config as TrainConfig
 from narrated.policy.train import train
+from narrated.progressbar import PlainProgress, interactive
 
 __all__ = ["BenchmarkError", "Config", "PolicyRun", "Table2", "measure", "plot_curves", "run", "table_rows"]
 
@@ -126,8 +127,13 @@ class Table2:
 
 
 def run(config: Config) -> None:
-    """The `narrated benchmark policies` command: `measure` (it prints the table as it goes)."""
-    measure(config)
+    """The `narrated benchmark policies` command: `measure` (it prints the table as it goes; in a log, also a
+    progress line every 30 s, since one run can take many minutes)."""
+    if interactive():
+        measure(config)
+        return
+    with PlainProgress(total=1.0, desc="policy runs", unit="%") as lines:
+        measure(config, on_run=lines.set)
 
 
 def measure(config: Config, on_run: Callable[[float], None] | None = None) -> Table2:

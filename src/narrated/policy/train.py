@@ -27,6 +27,7 @@ from narrated.policy.evaluate import evaluate, sb3_actor
 from narrated.policy.nets import PaperDQN, RandomShiftReplayBuffer, policy_kwargs, policy_name
 from narrated.policy.resume import check_resumable
 from narrated.policy.table2b import evaluate_relations
+from narrated.progressbar import PlainProgress, interactive
 from narrated.seeds import train_env_seed
 from narrated.staging import staged
 from narrated.storage import is_remote, local_folder
@@ -109,8 +110,11 @@ def train(config: Config, scorer=None, callbacks: list | None = None) -> TrainRe
     for extra in callbacks or []:
         callback_list.callbacks.append(extra)
     remaining = max(0, config.timesteps - model.num_timesteps)
+    lines = config.progress and not interactive()  # SB3's bar redraws in place: a log gets plain lines instead
+    if lines:
+        callback_list.callbacks.append(ProgressLines(config.timesteps))
     model.learn(remaining, callback=callback_list, reset_num_timesteps=False, tb_log_name="dqn",
-                progress_bar=config.progress)
+                progress_bar=config.progress and not lines)
     save_policy(model, out, config.obs, _jsonable(config), task=config.task, goal_encoding=config.goal_encoding,
                 goal_features=int(env.get_attr("goal_features")[0]))
     env.close()
@@ -157,6 +161,25 @@ def _callbacks(config: Config, out: Path, scorer):
             return True
 
     return CallbackList([LearningCurve(), Resumable()]), curve
+
+
+class ProgressLines(BaseCallback):
+    """Training progress for a log (`narrated.progressbar.PlainProgress`): action selections done of `total`,
+    a line at the start, every 30 s and at the end."""
+
+    def __init__(self, total: int) -> None:
+        super().__init__()
+        self.total = total
+
+    def _on_training_start(self) -> None:
+        self.lines = PlainProgress(total=self.total, initial=self.model.num_timesteps, desc="action selections")
+
+    def _on_step(self) -> bool:
+        self.lines.set(self.num_timesteps)
+        return True
+
+    def _on_training_end(self) -> None:
+        self.lines.close()
 
 
 def save_resume(model, out: Path) -> Path:

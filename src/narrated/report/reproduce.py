@@ -44,6 +44,7 @@ from narrated.policy import benchmark as policy_benchmark
 from narrated.policy import reward_quality
 from narrated.policy.instruct import DEFAULT_POLICY, instruct
 from narrated.policy.instruct import Config as InstructConfig
+from narrated.progressbar import PREFIX, PlainProgress, duration, interactive
 from narrated.report.budget import Budget, DataBudget, PolicyBudget, make_budget
 from narrated.report.html import Table
 from narrated.report.results import (
@@ -76,28 +77,17 @@ ESTIMATES_S = {"data": 150, "rewards": 240, "figures": 40, "quality": 75, "polic
 def run(config: Config, budget: Budget | None = None) -> None:
     """Run (or resume) the pipeline with a progress display, then print where the report is.
 
-    `budget` replaces the built-in one that ``config.budget`` names (for tests and custom runs).
+    The display is rich's bars on a terminal and plain lines otherwise (`narrated.progressbar`): a line when
+    each stage starts, every 30 s while it runs and when it ends. `budget` replaces the built-in one that
+    ``config.budget`` names (for tests and custom runs).
     """
     console = Console()
     stages = build_stages(config, budget)
-    with Progress(
-        TextColumn("[bold]{task.fields[stage]:<9}"),
-        BarColumn(),
-        TextColumn("{task.percentage:>3.0f}%"),
-        TimeElapsedColumn(),
-        TextColumn("· about {task.fields[left]} left in all"),
-        console=console,
-    ) as progress:
-        tasks = {s.name: progress.add_task(s.name, total=1.0, stage=s.name, left="?") for s in stages}
-
-        def on_progress(name: str, fraction: float, left: float) -> None:
-            progress.update(tasks[name], completed=fraction)
-            for task in tasks.values():
-                progress.update(task, left=_duration(left))
-
-        # The report is cheap and lives outside its stage folder: always rewrite it.
-        force = tuple(dict.fromkeys((*config.force, "report")))
-        results = run_pipeline(stages, Path(config.out) / "stages", force=force, on_progress=on_progress,
+    display = _StageBars(stages, console) if interactive() else _StageLines(stages)
+    # The report is cheap and lives outside its stage folder: always rewrite it.
+    force = tuple(dict.fromkeys((*config.force, "report")))
+    with display:
+        results = run_pipeline(stages, Path(config.out) / "stages", force=force, on_progress=display.on_progress,
                                version=__version__, anchor=Path(config.out))
     for name, result in results.items():
         state = "cached" if result.cached else "ran"
@@ -105,9 +95,67 @@ def run(config: Config, budget: Budget | None = None) -> None:
     console.print(f"[bold green]report:[/] {results['report'].results.index}")
 
 
-def _duration(seconds: float) -> str:
-    seconds = int(round(seconds))
-    return f"{seconds // 60}m{seconds % 60:02d}s"
+class _StageBars:
+    """reproduce's display on a terminal: one rich bar per stage and the time left in all."""
+
+    def __init__(self, stages: list[Stage], console: Console) -> None:
+        self.progress = Progress(
+            TextColumn("[bold]{task.fields[stage]:<9}"),
+            BarColumn(),
+            TextColumn("{task.percentage:>3.0f}%"),
+            TimeElapsedColumn(),
+            TextColumn("· about {task.fields[left]} left in all"),
+            console=console,
+        )
+        self.tasks = {s.name: self.progress.add_task(s.name, total=1.0, stage=s.name, left="?") for s in stages}
+
+    def __enter__(self) -> _StageBars:
+        self.progress.__enter__()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.progress.__exit__(*exc)
+
+    def on_progress(self, name: str, fraction: float, left: float) -> None:
+        self.progress.update(self.tasks[name], completed=fraction)
+        for task in self.tasks.values():
+            self.progress.update(task, left=duration(left))
+
+
+class _StageLines:
+    """reproduce's display in a log: plain lines per stage (`narrated.progressbar.PlainProgress`): when it
+    starts, every 30 s while it runs (with its estimate of the time left until it has reported some
+    progress), when it ends, and one line for a stage that is cached."""
+
+    def __init__(self, stages: list[Stage]) -> None:
+        self.estimates = {s.name: s.estimate_s for s in stages}
+        self.count = len(stages)
+        self.position = {s.name: index + 1 for index, s in enumerate(stages)}
+        self.current: tuple[str, PlainProgress] | None = None
+
+    def __enter__(self) -> _StageLines:
+        return self
+
+    def __exit__(self, kind: type | None, *exc: object) -> None:
+        if self.current is not None:
+            self.current[1].close("done" if kind is None else "stopped")
+            self.current = None
+
+    def on_progress(self, name: str, fraction: float, left: float) -> None:
+        if self.current is not None and self.current[0] != name:
+            self.current[1].close()
+            self.current = None
+        if self.current is None:
+            desc, note = f"stage {self.position[name]}/{self.count} {name}", f"about {duration(left)} left in all"
+            if fraction >= 1.0:  # a cached stage reports only that it is done
+                print(f"{PREFIX} {desc}: cached, {note}", flush=True)
+                return
+            self.current = (name, PlainProgress(total=1.0, desc=desc, unit="%", expected_s=self.estimates[name],
+                                                note=note))
+        self.current[1].set(fraction, note="")
+        if fraction >= 1.0:
+            self.current[1].close()
+            self.current = None
 
 
 @dataclass(frozen=True)

@@ -11,6 +11,17 @@ from typing import Any
 
 from narrated.goals import RELATIONS
 from narrated.report.html import Section, Table, write_report
+from narrated.report.reference import (
+    REFERENCE_RUN,
+    TABLE1_SEEN,
+    TABLE1_UNSEEN,
+    TABLE2,
+    TABLE2B,
+    ReferenceRun,
+    leading_number,
+    load_reference,
+    verdict,
+)
 from narrated.report.results import (
     QUALITY_MODELS,
     QUALITY_SCRATCH,
@@ -47,20 +58,55 @@ def versions() -> dict[str, str]:
     return found
 
 
-def table1(rows: list[dict], split: str, paper: dict[str, dict[str, float]] | None = None) -> Table:
-    """Table 1 for one split: mean ± std per model and relation, with the paper's rows (seen only)."""
+def table1(rows: list[dict], split: str, paper: dict[str, dict[str, float]] | None = None, mode: str = "quick",
+           reference: ReferenceRun | None = None) -> Table:
+    """Table 1 for one split: mean ± std per model and relation and a verdict per model (`reference.verdict`),
+    with the paper's rows (seen only) and the reference run's (where one is shipped) beneath each model."""
     models = list(dict.fromkeys(r["model"] for r in rows))
+    table = TABLE1_SEEN if split == "seen" else TABLE1_UNSEEN
     body = []
     for model in models:
-        cells = []
+        cells, measured = [], {}
         for column in TABLE1_COLUMNS:
             match = [r for r in rows if r["model"] == model and r["split"] == split and r["relation"] == column]
             cells.append(_mean_std(match[0]) if match else "–")
-        body.append([model, *cells])
-        if paper and model in paper:
-            body.append([f"paper: {model}", *[f"{paper[model][c]:.2f}" if c in paper[model] else "" for c in
-                                              TABLE1_COLUMNS]])
-    return Table(["model", *TABLE1_COLUMNS], body, f"Reward detector accuracy, {split} objects (mean ± std over seeds)")
+            if match:
+                measured[column] = float(match[0]["mean"])
+        theirs = (paper or {}).get(model)
+        ours = reference.row(table, model) if reference else None
+        body.append([model, *cells, verdict(mode, measured, theirs, ours, reference is not None)])
+        if theirs:
+            body.append([f"paper: {model}", *[f"{theirs[c]:.2f}" if c in theirs else "" for c in TABLE1_COLUMNS], ""])
+        if ours:
+            body.append([f"reference: {model}", *[f"{ours[c]:.3f}" if c in ours else "" for c in TABLE1_COLUMNS], ""])
+    return Table(["model", *TABLE1_COLUMNS, "verdict"], body,
+                 f"Reward detector accuracy, {split} objects (mean ± std over seeds)")
+
+
+def with_verdicts(table: Table, mode: str, reference: ReferenceRun | None) -> Table:
+    """A policy stage's table (Table 2 or Table 2b, told apart by their headers) with the reference run's cells
+    beside this run's (where one is shipped) and a verdict column (`reference.verdict`): the paper's cells are
+    Table 2's own "paper seen" / "paper unseen" columns; Table 2b has none in the paper."""
+    header = list(table.header)
+    if "paper seen" in header:
+        kind, columns = TABLE2, ["seen", "unseen"]
+        paper_of = {c: header.index(f"paper {c}") for c in columns}
+    elif "split" in header:
+        kind, columns, paper_of = TABLE2B, [c for c in (*RELATIONS, "average") if c in header], {}
+    else:
+        return table
+    rows = []
+    for row in table.rows:
+        name = row[0] if kind == TABLE2 else f"{row[0]} | {row[header.index('split')]}"
+        measured = {c: v for c in columns if (v := leading_number(row[header.index(c)])) is not None}
+        paper = {c: v for c, i in paper_of.items() if (v := leading_number(row[i])) is not None} or None
+        ours = reference.row(kind, name) if reference else None
+        extra = [" / ".join(f"{ours[c]:.2f}" if c in ours else "–" for c in columns) if ours else "–"] \
+            if reference else []
+        rows.append([*row, *extra, verdict(mode, measured, paper, ours, reference is not None)])
+    extra_header = [f"reference {' / '.join(columns) if kind == TABLE2 else '(' + ' / '.join(columns) + ')'}"] \
+        if reference else []
+    return Table([*header, *extra_header, "verdict"], rows, table.caption)
 
 
 def _mean_std(row: dict) -> str:
@@ -84,17 +130,19 @@ def build_report(inputs: dict[str, Any], stages_folder: Path, mode: str, seed: i
     from narrated.reward.evaluation import PAPER_TABLE1
 
     figures: FiguresResult = inputs["figures"]
-    sections = [_data_section(inputs["data"]), _rewards_section(inputs["rewards"], PAPER_TABLE1),
+    reference = load_reference()
+    sections = [_data_section(inputs["data"]), _rewards_section(inputs["rewards"], PAPER_TABLE1, mode, reference),
                 Section("Figures", images=[(Path(p), FIGURE_CAPTIONS.get(Path(p).stem, Path(p).stem.replace("_", " ")))
                                            for p in figures.figures])]
     if "quality" in inputs:
         sections.append(_quality_section(inputs["quality"], mode))
-    sections.append(_policies_section(inputs["policies"]))
+    sections.append(_policies_section(inputs["policies"], mode, reference))
     if "relations" in inputs:
-        sections.append(_policies_section(inputs["relations"], "Table 2b — one policy for all six relations"))
+        sections.append(_policies_section(inputs["relations"], mode, reference,
+                                          "Table 2b — one policy for all six relations"))
     sections.append(_provenance_section(stages_folder, mode, seed))
     subtitle = (f"Mode: {mode}. " + ("Budgets are smaller than the paper's; see each section's notes."
-                                     if mode == "quick" else "The paper's budgets."))
+                                     if mode == "quick" else "The paper's budgets.") + " " + reference_line(reference))
     return write_report(report_folder, "narrated — Reward Learning from Narrated Demonstrations, reproduced",
                         sections, subtitle)
 
@@ -111,9 +159,19 @@ def _data_section(data: DataResult) -> Section:
     return section
 
 
-def _rewards_section(rewards: RewardsResult, paper) -> Section:
+def reference_line(reference: ReferenceRun | None) -> str:
+    """What the page says of the reference run: which one its reference cells come from, or that there is none."""
+    if reference is None:
+        return (f"No reference run is shipped in this package ({REFERENCE_RUN.name} is absent): each row's verdict "
+                "compares this run with the paper alone.")
+    return f"Reference cells come from the shipped {reference.describe()}."
+
+
+def _rewards_section(rewards: RewardsResult, paper, mode: str = "quick",
+                     reference: ReferenceRun | None = None) -> Section:
     section = Section("Table 1 — visual reward detectors")
-    section.tables += [table1(rewards.rows, "seen", paper), table1(rewards.rows, "unseen")]
+    section.tables += [table1(rewards.rows, "seen", paper, mode, reference),
+                       table1(rewards.rows, "unseen", None, mode, reference)]
     if rewards.sweep:
         columns = [c for c in TABLE1_COLUMNS if c in rewards.sweep[0]]
         section.tables.append(Table(["bias strength", "seed", *columns],
@@ -176,11 +234,11 @@ def _spread(values: list[float]) -> str:
     return f"{sum(values) / len(values):.2f} ± {(max(values) - min(values)) / 2:.2f}"
 
 
-def _policies_section(policies: SectionResult,
+def _policies_section(policies: SectionResult, mode: str = "quick", reference: ReferenceRun | None = None,
                       title: str = "Table 2 — instructable pick-and-place policies") -> Section:
     section = Section(title)
     section.notes += policies.notes
-    section.tables += policies.tables
+    section.tables += [with_verdicts(table, mode, reference) for table in policies.tables]
     section.images += [(Path(p), caption) for p, caption in policies.images]
     section.videos += [(Path(p), caption) for p, caption in policies.videos]
     return section

@@ -21,6 +21,7 @@ import numpy as np
 
 from narrated.config.choices import Split
 from narrated.goals import RELATIONS
+from narrated.progressbar import bar
 from narrated.reward.scenes import BoxExamples, PairRenderer, negative_placements, references_for, subjects_for
 from narrated.seeds import BENCHMARK_SEED_BASE
 from narrated.sim import relations as rules
@@ -102,8 +103,6 @@ def build_benchmark(
         image_size: (width, height).
         progress: show a progress bar.
     """
-    from tqdm import tqdm
-
     rng = np.random.default_rng(BENCHMARK_SEED_BASE + seed)
     subjects = subjects_for(split)
     colors = list(COLORS)
@@ -111,8 +110,8 @@ def build_benchmark(
     camera = renderer.scene.camera
     rows = []
     try:
-        with tqdm(total=per_relation * len(relations), desc=f"benchmark ({split})", disable=not progress,
-                  leave=False) as bar:
+        with bar(total=per_relation * len(relations), desc=f"benchmark ({split})", disable=not progress,
+                  leave=False) as counter:
             for relation in relations:
                 references = references_for(relation, split)
                 for index in range(per_relation):
@@ -136,7 +135,7 @@ def build_benchmark(
                     sentence = narrate(relation, (subject, pair_colors[0]), (reference, pair_colors[1]), rng)
                     rows.append((sentence, *rendered[:2], relation, float(positive), "|".join(sorted(rendered[2])),
                                  f"{subject.name}/{reference.name}"))
-                    bar.update(1)
+                    counter.update(1)
     finally:
         renderer.close()
     return BoxExamples.from_rows(rows, image_size)

@@ -43,9 +43,9 @@ from pathlib import Path
 import numpy as np
 import torch
 from torch.nn import functional as F  # noqa: N812
-from tqdm import tqdm
 
 from narrated.config.choices import ProgressTarget
+from narrated.progressbar import bar
 from narrated.reward.pairs import EXCLUSIVE, read_segments, rows_to_examples, shift_features
 from narrated.reward.scenes import BoxExamples
 from narrated.reward.train import example_features
@@ -228,7 +228,7 @@ def train_progress(model, vocab, rows: ProgressSet, settings: ProgressSettings,
     optimizer = torch.optim.Adam(head.parameters(), lr=settings.lr)
     history = []
     head.train()
-    for _epoch in tqdm(range(settings.epochs), desc="progress head", disable=not progress, leave=False):
+    for _epoch in bar(range(settings.epochs), desc="progress head", disable=not progress, leave=False):
         began = time.perf_counter()
         moved = features
         if settings.shift > 0:

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from narrated.goals import DIRECTIONAL, INVERSE_RELATION
+from narrated.progressbar import bar
 from narrated.reward.scenes import BoxExamples, PairRenderer, references_for, subjects_for
 from narrated.sim.assets import COLORS, AssetSpec
 from narrated.sim.narration import RELATION_PHRASES
@@ -111,15 +112,13 @@ def build_static_set(
         `BoxExamples` whose `labels` are 1 (captions are taken as true) and whose `true_relations`
         record what the simulator's rule says of each image.
     """
-    from tqdm import tqdm
-
     rng = np.random.default_rng(seed)
     subjects = subjects_for(split)
     colors = list(COLORS)
     renderer = PairRenderer(image_size)
     rows: list[tuple] = []
     try:
-        with tqdm(total=size, desc="static images", disable=not progress, leave=False) as bar:
+        with bar(total=size, desc="static images", disable=not progress, leave=False) as counter:
             while len(rows) < size:
                 subject = subjects[int(rng.integers(len(subjects)))]
                 pool = [a for a in references_for("random", split) if a.name != subject.name]
@@ -145,7 +144,7 @@ def build_static_set(
                 text = caption(_name(subject, pair_colors[0], rng), said, _name(reference, pair_colors[1], rng), rng)
                 rows.append((text, subject_box, object_box, said, 1.0, "|".join(sorted(truth)),
                              f"{subject.name}/{reference.name}"))
-                bar.update(1)
+                counter.update(1)
     finally:
         renderer.close()
     return BoxExamples.from_rows(rows, image_size)

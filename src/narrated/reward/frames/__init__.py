@@ -15,8 +15,6 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from tqdm import tqdm
-
 from narrated.config.score_frames import Config
 from narrated.demos.format import write_table
 from narrated.detect import PhraseMatcher
@@ -24,6 +22,7 @@ from narrated.detect.open_vocab import build_detector
 from narrated.errors import PathError, check_fields
 from narrated.folders import check_out, staged_folder
 from narrated.language import ParseError
+from narrated.progressbar import bar
 from narrated.reward.detector import RewardDetector
 from narrated.reward.frames.episodes import Episode, Episodes, VideoFrames, open_episodes
 from narrated.reward.frames.score import PROGRESS_NAME, TABLE_NAME, frame_table, progress_table, score_episode
@@ -111,7 +110,7 @@ def score_frames(config: Config, progress: bool = True) -> Summary:
         frames = VideoFrames(found.fps) if (config.rerun or detector is not None) else None
         scores = []
         try:
-            for episode in tqdm(found.episodes, desc="episodes", unit="episode", disable=not progress):
+            for episode in bar(found.episodes, desc="episodes", unit="episode", disable=not progress):
                 scores.append(_episode(episode, found, reward, detector, matcher, frames, plots, staging, config))
         finally:
             if frames is not None:

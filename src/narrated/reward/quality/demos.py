@@ -14,9 +14,9 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
-from tqdm import tqdm
 
 from narrated.config.choices import Split
+from narrated.progressbar import bar
 from narrated.seeds import quality_video_seed
 from narrated.sim.progress import progress, region_distance
 from narrated.sim.scene import TabletopScene
@@ -145,7 +145,7 @@ def held_out_tracks(videos: int, seed: int, split: Split, validation: bool = Fal
     """The demonstrations of `videos` held-out videos of benchmark seed `seed` (test seeds, or the
     validation seeds where settings are chosen)."""
     tracks: list[DemoTrack] = []
-    for video in tqdm(range(videos), desc=f"held-out videos ({split})", disable=not progress_bar, leave=False):
+    for video in bar(range(videos), desc=f"held-out videos ({split})", disable=not progress_bar, leave=False):
         tracks += perform_tracks(quality_video_seed(seed, video, validation), split, image_size, teacher)
     return tracks
 

@@ -36,10 +36,10 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
-from tqdm import tqdm
 
 from narrated.config.choices import Split
 from narrated.goals import DIRECTIONAL, RELATIONS
+from narrated.progressbar import bar
 from narrated.reward.evaluation import UNDECIDABLE, rule_robustness
 from narrated.reward.figures import retrieval_pool
 from narrated.reward.quality.metrics import Detection, detection, top_k_precision
@@ -232,8 +232,8 @@ def build_near_miss(
     renderer = PairRenderer(image_size)
     rows, distances = [], []
     try:
-        with tqdm(total=per_relation * len(relations), desc=f"near misses ({split})", disable=not progress,
-                  leave=False) as bar:
+        with bar(total=per_relation * len(relations), desc=f"near misses ({split})", disable=not progress,
+                  leave=False) as counter:
             for relation in relations:
                 references = references_for(relation, split)
                 for index in range(per_relation):
@@ -250,7 +250,7 @@ def build_near_miss(
                     rows.append((sentence, *rendered[:2], relation, float(positive), "|".join(sorted(rendered[2])),
                                  f"{subject.name}/{reference.name}"))
                     distances.append(rendered[3])
-                    bar.update(1)
+                    counter.update(1)
     finally:
         renderer.close()
     return NearMissSet(BoxExamples.from_rows(rows, image_size), np.array(distances, dtype=np.float32), split, seed)
