@@ -18,6 +18,8 @@ detector judges, the rule only scores.
 from __future__ import annotations
 
 import argparse
+import os
+import resource
 import subprocess
 import sys
 import time
@@ -25,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-FIVE_GOALS = ("put the duck in the red box, then put the orange to the left of the blue bowl and the can on the book, "
-              "after that put the cube behind the blue bowl, and finally put the lego in front of the red box")
+FIVE_GOALS = ("put the duck in the red box, then put the orange to the left of the blue bowl, after that put the cube "
+              "behind the red box, next put the lego in the blue bowl, and finally put the ball in front of the blue bowl")
 CONNECTIVES = (", then ", " and then ", ". after that, ", ", next ", ". ")
 PHRASES = {"in": "in", "on": "on", "behind": "behind", "in front of": "in front of", "left of": "to the left of",
            "right of": "to the right of"}
@@ -39,11 +41,13 @@ POOLS = {"seen": (("box", "bowl", "book", "tray"), ("duck", "cube", "lego", "bal
 def time_five_goals(out: Path) -> None:
     video = out / "five_goals.mp4"
     command = [str(Path(sys.executable).parent / "narrated"), "instruct", FIVE_GOALS, "--video", str(video)]
-    start = time.perf_counter()
+    start, before = time.perf_counter(), resource.getrusage(resource.RUSAGE_CHILDREN)
     done = subprocess.run(command, capture_output=True, text=True)
-    wall = time.perf_counter() - start
+    wall, after = time.perf_counter() - start, resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     print(done.stdout.strip() or done.stderr.strip())
-    print(f"wall time: {wall:.1f} s for 5 goals with --video (target <= 30 s); exit {done.returncode}")
+    print(f"wall time: {wall:.1f} s for 5 goals with --video (target <= 30 s), CPU {cpu:.1f} s, load average "
+          f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; exit {done.returncode}")
 
 
 def random_chain(split: str, rng: np.random.Generator):

@@ -33,12 +33,12 @@ from narrated.language.sequence import SequencedGoal, parse_sequence
 from narrated.policy.envs.clutter import Placed
 from narrated.policy.envs.place import ACTIONS, REGION_CENTRE, REGION_SIZE, PlaceObjectEnv
 from narrated.policy.envs.tasks import (
-    RELATION_PAIRS,
     RELATION_PHRASES,
     Task,
     directional_goal_xy,
     reachable,
     refusal,
+    roles,
 )
 from narrated.seeds import TEST_SEED_START
 from narrated.sim.assets import COLORS, AssetSpec, catalogue, lookup
@@ -150,12 +150,9 @@ class ChainResult:
 
 
 def supported(relation: str) -> tuple[set[str], set[str]]:
-    """(references, subjects) the task family has for a relation, over both splits."""
-    references, subjects = set(), set()
-    for pairs in RELATION_PAIRS[relation].values():
-        subjects |= {subject for subject, _ in pairs}
-        references |= {reference for _, reference in pairs}
-    return references, subjects
+    """(references, subjects) the task family has for a relation, over the whole catalogue (`tasks.roles`)."""
+    references, subjects = roles(relation)
+    return set(references), set(subjects)
 
 
 def ground(phrase: str) -> Mention:
@@ -279,6 +276,10 @@ def footprint(name: str) -> float:
 def lay_out(goals: tuple[ChainGoal, ...], rng: np.random.Generator) -> tuple[Placed, ...]:
     """The scene of a chain: every named object plus distractors (see the module docstring).
 
+    The references go across the region's width, one to a slot, in a random order; then each directional
+    goal's point must be reachable and clear of the other references and goal points; then the subjects
+    and distractors take spots beside the region clear of every object and goal point.
+
     Raises:
         InstructionError: no layout of `LAYOUT_TRIES` keeps every object and goal point apart.
     """
@@ -286,11 +287,14 @@ def lay_out(goals: tuple[ChainGoal, ...], rng: np.random.Generator) -> tuple[Pla
     coloured = [k for g in goals for k, phrase in ((g.subject, g.goal.subject), (g.reference, g.goal.object))
                 if ground(phrase).color is not None]
     objects = named + _distractors(named, list(dict.fromkeys(coloured)), rng)
-    references = {g.reference for g in goals}
+    references = list(dict.fromkeys(g.reference for g in goals))
     for _ in range(LAYOUT_TRIES):
-        placed = _draw(objects, references, rng)
-        if placed is not None and _goals_clear(goals, placed):
-            return tuple(placed)
+        placed = _place_references(references, rng)
+        points = None if placed is None else _goal_points(goals, placed)
+        if points is not None:
+            placed = _place_beside([k for k in objects if k not in references], placed, points, rng)
+            if placed is not None:
+                return tuple(placed)
     raise InstructionError(f"cannot lay out {len(named)} objects so that every goal of the sentence can be reached "
                            "with room to spare; give fewer goals or fewer objects")
 
@@ -313,44 +317,59 @@ def _distractors(named: list[str], coloured: list[str], rng: np.random.Generator
     return chosen
 
 
-def _draw(objects: list[str], references: set[str], rng: np.random.Generator) -> list[Placed] | None:
-    """One object after the other, each at the first of `SPOT_TRIES` random spots clear of those before; None if
-    one finds none."""
+def _placed(key: str, xy, rng: np.random.Generator) -> Placed:
+    return Placed(key, key.split()[-1], key.split()[0], (float(xy[0]), float(xy[1])), float(rng.uniform(-np.pi, np.pi)))
+
+
+def _clear(xy, radius: float, placed: list[Placed], points=()) -> bool:
+    """Whether a footprint of `radius` at `xy` keeps `CLEARANCE` from every placed object and goal point."""
+    return all(np.linalg.norm(np.subtract(xy, other.xy)) >= radius + footprint(other.name) + CLEARANCE
+               for other in placed) and all(np.linalg.norm(np.subtract(xy, point)) >= radius + reach
+                                            for point, reach in points)
+
+
+def _place_references(references: list[str], rng: np.random.Generator) -> list[Placed] | None:
+    width = REGION_SIZE[1] / len(references)
     placed: list[Placed] = []
-    for key in sorted(objects, key=lambda k: k not in references):  # references first: the region is small
-        name = key.split()[-1]
-        for _ in range(SPOT_TRIES):
-            if key in references:
-                xy = np.asarray(REGION_CENTRE) + rng.uniform(-0.5, 0.5, size=2) * np.asarray(REGION_SIZE)
-            else:
-                xy = np.array([rng.uniform(*BESIDE_X[int(rng.integers(2))]), rng.uniform(*BESIDE_Y)])
-            if all(np.linalg.norm(xy - other.xy) >= footprint(name) + footprint(other.name) + CLEARANCE
-                   for other in placed):
-                break
-        else:
+    for slot, key in zip(rng.permutation(len(references)), references, strict=True):
+        xy = (REGION_CENTRE[0] + rng.uniform(-0.5, 0.5) * REGION_SIZE[0],
+              REGION_CENTRE[1] - REGION_SIZE[1] / 2 + (slot + rng.uniform(0.2, 0.8)) * width)
+        if not _clear(xy, footprint(key.split()[-1]), placed):
             return None
-        yaw = float(rng.uniform(-np.pi, np.pi))
-        placed.append(Placed(key, name, key.split()[0], (float(xy[0]), float(xy[1])), yaw))
+        placed.append(_placed(key, xy, rng))
     return placed
 
 
-def _goals_clear(goals: tuple[ChainGoal, ...], placed: list[Placed]) -> bool:
-    """Every directional goal reachable from its reference, its goal point clear of every other object."""
+def _goal_points(goals: tuple[ChainGoal, ...], placed: list[Placed]) -> list[tuple[np.ndarray, float]] | None:
+    """(point, the subject's footprint) of each directional goal; None if one is unreachable or not clear."""
     where = {p.key: p for p in placed}
+    points: list[tuple[np.ndarray, float]] = []
     for goal in goals:
         if goal.relation not in DIRECTIONAL:
             continue
-        reference, subject = where[goal.reference], where[goal.subject]
-        task = Task(subject.name, reference.name, reference.color, subject.color, goal.relation)
+        reference, subject = where[goal.reference], goal.subject.split()[-1]
+        task = Task(subject, reference.name, reference.color, goal.subject.split()[0], goal.relation)
         if not reachable(task, reference.xy):
-            return False
-        point = directional_goal_xy(goal.relation, reference.xy, footprint(reference.name), footprint(subject.name))
-        for other in placed:
-            if other.key in (goal.subject, goal.reference):
-                continue
-            if np.linalg.norm(point - other.xy) < footprint(subject.name) + footprint(other.name) + CLEARANCE:
-                return False
-    return True
+            return None
+        point = directional_goal_xy(goal.relation, reference.xy, footprint(reference.name), footprint(subject))
+        if not _clear(point, footprint(subject), [p for p in placed if p.key != goal.reference], points):
+            return None
+        points.append((point, footprint(subject)))
+    return points
+
+
+def _place_beside(keys: list[str], placed: list[Placed], points, rng: np.random.Generator) -> list[Placed] | None:
+    """`keys` at spots beside the region (the first of `SPOT_TRIES` clear ones each); None if one finds none."""
+    placed = list(placed)
+    for key in keys:
+        for _ in range(SPOT_TRIES):
+            xy = (rng.uniform(*BESIDE_X[int(rng.integers(2))]), rng.uniform(*BESIDE_Y))
+            if _clear(xy, footprint(key.split()[-1]), placed, points):
+                placed.append(_placed(key, xy, rng))
+                break
+        else:
+            return None
+    return placed
 
 
 # --------------------------------------------------------------------------------------- running
