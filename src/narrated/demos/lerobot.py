@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import importlib
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -130,35 +131,61 @@ class LeRobotFolder:
             video_key=key, chunk_index=int(episode[f"videos/{key}/chunk_index"]),
             file_index=int(episode[f"videos/{key}/file_index"]))
 
-    def data_table(self):
-        """All frames (``data/*/*.parquet``) as one pyarrow Table."""
-        import pyarrow.parquet as pq
+    def data_table(self, columns: tuple[str, ...] = ("episode_index", "frame_index", "observation.state")):
+        """The frames (``data/*/*.parquet``), their `columns` only, as one pyarrow Table; each file must be readable
+        and hold those columns (`LeRobotError` naming the file)."""
+        import pyarrow as pa
 
         paths = sorted((self.root / "data").glob("*/*.parquet"))
         if not paths:
             raise LeRobotError(f"{self.root}/data holds no parquet file; the dataset is incomplete")
-        import pyarrow as pa
+        tables = []
+        for path in paths:
+            table = read_parquet(path)
+            missing = [c for c in columns if c not in table.column_names]
+            if missing:
+                raise LeRobotError(f"{path} lacks the column(s) {', '.join(missing)}; re-export the dataset")
+            tables.append(table.select(list(columns)))
+        try:
+            return pa.concat_tables(tables)
+        except pa.ArrowInvalid as error:
+            raise LeRobotError(f"{self.root}/data: its parquet files disagree on column types ({error}); re-export the "
+                               "dataset") from None
 
-        return pa.concat_tables([pq.read_table(p) for p in paths])
+
+def read_parquet(path: Path):
+    """The pyarrow Table of one parquet file; a truncated or non-parquet file is a `LeRobotError` naming it."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    try:
+        return pq.read_table(path)
+    except (pa.ArrowException, OSError, ValueError) as error:
+        detail = " ".join(str(error).split())[:200]
+        raise LeRobotError(f"{path} cannot be read as parquet ({detail}); it is damaged or truncated: copy or "
+                           "re-export the dataset") from None
 
 
 def read_lerobot(path: str | Path) -> LeRobotFolder:
-    """Open and check a LeRobot dataset folder of codebase version v3.0.
+    """Open a LeRobot dataset folder of codebase version v3.0, checked against the layout before anything is read
+    from it: ``meta/info.json`` (an object; ``codebase_version``, ``fps``, ``features``, ``video_path``), the tasks
+    and episode tables (readable; the columns narrated reads, of the right kinds), episode indices (integers >= 0,
+    each once, as many as ``total_episodes``), time spans (finite, 0 <= from < to), and every video inside the
+    folder and there.
 
     Raises:
-        LeRobotError: not a LeRobot folder, another version, no video feature, an episode without a task,
-            or a missing video file -- one line saying which and what to do.
+        LeRobotError: one line naming the file (and the episode) and saying what to do.
     """
-    import pyarrow.parquet as pq
-
     root = Path(path)
     info_path = root / "meta" / "info.json"
     if not info_path.is_file():
         raise LeRobotError(f"{root}: not a LeRobot dataset (no meta/info.json)")
     try:
-        info = json.loads(info_path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        info = json.loads(info_path.read_text(encoding="utf-8-sig"))
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as error:
         raise LeRobotError(f"{info_path} is not valid JSON ({error}); re-export the dataset") from error
+    if not isinstance(info, dict):
+        raise LeRobotError(f"{info_path} holds a JSON {type(info).__name__}, not an object; re-export the dataset")
     version = info.get("codebase_version")
     if version is None:
         what = "a narrated dataset, not a LeRobot one" if "format_version" in info else "not a LeRobot dataset"
@@ -167,40 +194,118 @@ def read_lerobot(path: str | Path) -> LeRobotFolder:
     if version != CODEBASE_VERSION:
         raise LeRobotError(f"{root} is a LeRobot {version} dataset; narrated reads LeRobot "
                            f"{CODEBASE_VERSION}: convert it first (lerobot's convert_dataset_v21_to_v30)")
-    videos = [k for k, v in (info.get("features") or {}).items() if v.get("dtype") == "video"]
-    if not videos:
-        raise LeRobotError(f"{root} has no video feature in meta/info.json; narrated needs a camera's video")
+    video_key = _check_info(info, info_path)
     tasks = _read_tasks(root / "meta" / "tasks.parquet")
     paths = sorted((root / "meta" / "episodes").glob("*/*.parquet"))
     if not paths:
         raise LeRobotError(f"{root}/meta/episodes holds no parquet file; the dataset is incomplete")
-    episodes = sorted((row for p in paths for row in pq.read_table(p).to_pylist()),
-                      key=lambda row: row["episode_index"])
-    folder = LeRobotFolder(root, info, tasks, episodes, VIDEO_KEY if VIDEO_KEY in videos else videos[0])
+    rows = [(p, row) for p in paths for row in _episode_rows(p, video_key)]
+    _check_indices(rows, info, info_path)
+    episodes = sorted((row for _, row in rows), key=lambda row: row["episode_index"])
+    folder = LeRobotFolder(root, info, tasks, episodes, video_key)
+    where = {row["episode_index"]: p for p, row in rows}
     for episode in episodes:
-        texts = [t for t in (episode.get("tasks") or []) if isinstance(t, str) and t.strip()]
-        if not texts:
-            raise LeRobotError(f"{root}: episode {episode['episode_index']} has no task text; narrated reads "
-                               "each episode's task as its narration, so every episode needs one")
-        video = folder.video_file(episode)
-        if not video.is_file():
-            raise LeRobotError(f"{root}: the video of episode {episode['episode_index']} is missing "
-                               f"({video.relative_to(root)}); copy the dataset's videos/ folder too")
+        _check_episode(folder, episode, where[episode["episode_index"]])
     return folder
+
+
+def _check_info(info: dict[str, Any], info_path: Path) -> str:
+    """The camera to read, once ``meta/info.json``'s fields that narrated uses are checked."""
+    fps = info.get("fps")
+    if isinstance(fps, bool) or not isinstance(fps, int | float) or not math.isfinite(fps) or not 0 < fps <= 1000:
+        raise LeRobotError(f"{info_path}: fps is {fps!r}; it must be the frame rate, a number in (0, 1000] "
+                           "(re-export the dataset, or add \"fps\")")
+    features = info.get("features")
+    if not isinstance(features, dict) or not all(isinstance(v, dict) for v in features.values()):
+        raise LeRobotError(f"{info_path}: features must be an object of objects (name -> {{dtype, shape, ...}}); "
+                           "re-export the dataset")
+    videos = [k for k, v in features.items() if v.get("dtype") == "video"]
+    if not videos:
+        raise LeRobotError(f"{info_path.parent.parent} has no video feature in meta/info.json; narrated needs a "
+                           "camera's video")
+    template = info.get("video_path")
+    try:
+        if not isinstance(template, str):
+            raise KeyError("video_path")
+        template.format(video_key=videos[0], chunk_index=0, file_index=0)
+    except (KeyError, IndexError, ValueError) as error:
+        raise LeRobotError(f"{info_path}: video_path is {template!r}; it must be a path template such as "
+                           f"{VIDEO_PATH!r} ({type(error).__name__}: {error})") from None
+    return VIDEO_KEY if VIDEO_KEY in videos else videos[0]
+
+
+def _episode_rows(path: Path, video_key: str) -> list[dict[str, Any]]:
+    """The rows of one episodes file, once it holds the columns narrated reads."""
+    table = read_parquet(path)
+    needed = ["episode_index", "tasks", *(f"videos/{video_key}/{n}" for n in ("chunk_index", "file_index",
+                                                                               "from_timestamp", "to_timestamp"))]
+    missing = [c for c in needed if c not in table.column_names]
+    if missing:
+        raise LeRobotError(f"{path} lacks the column(s) {', '.join(missing)}; a LeRobot v3.0 episodes table has "
+                           "them: re-export the dataset")
+    return table.to_pylist()
+
+
+def _whole(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
+
+
+def _check_indices(rows: list[tuple[Path, dict[str, Any]]], info: dict[str, Any], info_path: Path) -> None:
+    seen: dict[int, Path] = {}
+    for path, row in rows:
+        index = row["episode_index"]
+        if not _whole(index):
+            raise LeRobotError(f"{path}: an episode_index is {index!r}; episode indices are integers >= 0")
+        if index in seen:
+            raise LeRobotError(f"{path}: episode_index {index} appears twice (also in {seen[index]}); each episode "
+                               "is listed once: re-export the dataset")
+        seen[index] = path
+    total = info.get("total_episodes")
+    if _whole(total) and total != len(seen):
+        raise LeRobotError(f"{info_path} says total_episodes {total}, but meta/episodes lists {len(seen)}; copy the "
+                           "whole dataset or re-export it")
+
+
+def _check_episode(folder: LeRobotFolder, episode: dict[str, Any], path: Path) -> None:
+    """An episode's task, time span and video file (inside the folder, there)."""
+    from narrated.errors import PathError, inside
+
+    number, key = episode["episode_index"], folder.video_key
+    tasks = episode.get("tasks")
+    texts = [t for t in tasks if isinstance(t, str) and t.strip()] if isinstance(tasks, list) else []
+    if not texts:
+        raise LeRobotError(f"{folder.root}: episode {number} has no task text; narrated reads "
+                           "each episode's task as its narration, so every episode needs one")
+    for name in ("chunk_index", "file_index"):
+        if not _whole(episode[f"videos/{key}/{name}"]):
+            raise LeRobotError(f"{path}: episode {number} has videos/{key}/{name} {episode[f'videos/{key}/{name}']!r};"
+                               " it must be an integer >= 0")
+    start, end = episode[f"videos/{key}/from_timestamp"], episode[f"videos/{key}/to_timestamp"]
+    if not all(isinstance(t, int | float) and not isinstance(t, bool) and math.isfinite(t) for t in (start, end)) \
+            or not 0 <= start < end:
+        raise LeRobotError(f"{path}: episode {number} spans {start!r} -> {end!r} s of its video; from_timestamp and "
+                           "to_timestamp must be finite with 0 <= from < to")
+    video = folder.video_file(episode)
+    try:
+        inside(folder.root, video, f"the video of episode {number}")
+    except PathError as error:
+        raise LeRobotError(str(error)) from None
+    if not video.is_file():
+        raise LeRobotError(f"{folder.root}: the video of episode {number} is missing "
+                           f"({video.relative_to(folder.root)}); copy the dataset's videos/ folder too")
 
 
 def _read_tasks(path: Path) -> dict[int, str]:
     """task_index -> task text, from LeRobot's pandas-indexed ``meta/tasks.parquet``."""
-    import pyarrow.parquet as pq
-
     if not path.is_file():
         raise LeRobotError(f"{path} is missing; a LeRobot v3.0 dataset lists its tasks there")
-    table = pq.read_table(path)
+    table = read_parquet(path)
     index = [c for c in (table.schema.pandas_metadata or {}).get("index_columns", []) if isinstance(c, str)]
     text = index[0] if index else ("task" if "task" in table.column_names else None)
     if text is None or "task_index" not in table.column_names:
         raise LeRobotError(f"{path} has no task text column; re-export the dataset with LeRobot")
-    return {int(i): str(t) for i, t in zip(table["task_index"].to_pylist(), table[text].to_pylist(), strict=True)}
+    return {int(i): str(t) for i, t in zip(table["task_index"].to_pylist(), table[text].to_pylist(), strict=True)
+            if i is not None}
 
 
 
