@@ -14,9 +14,9 @@ held-out and fresh sets are scored only when named.
 Public sets (`tests/language/data/public/`, sentences copied verbatim from COCO captions, LIBERO, CALVIN and
 ALFRED, annotated by the rule in its README): head noun + relation of every goal `parse_all` returns, or a
 refusal where no goal is expected; *mislabelled goals* counts the returned goals that are not expected.
-`public_held_out`, `public_fresh` and `public_fresh2` (BridgeData V2) and `public_fresh3` (Flickr30k captions,
-TEACh dialogue, Language-Table narration) are the sets never tuned on (see the README for which parser each
-was first scored with); `fresh3` is also scored per source.
+`public_held_out`, `public_fresh` and `public_fresh2` (BridgeData V2) and `public_fresh3` / `public_fresh4`
+(Flickr30k captions, TEACh dialogue, Language-Table narration) are the sets never tuned on (see the README
+for which parser each was first scored with); the sets of several sources are also scored per source.
 
 Targets (`FIXTURE_TARGETS`, checked here rather than in the unit tests): exact-match accuracy on the
 fixture's goal utterances of at least 0.97 for the rule backend and 0.85 for spaCy; the command exits 1
@@ -51,7 +51,7 @@ FIXTURE = DATA / "parser_fixture.jsonl"
 REAL_STYLE = {name: DATA / "real_style" / f"{name}.txt" for name in ("tuning", "held_out", "fresh", "fresh2")}
 #: Sentences copied from public datasets (`tests/language/data/public/README.md`).
 PUBLIC = {
-    f"public_{name}": DATA / "public" / f"{name}.txt" for name in ("tuning", "held_out", "fresh", "fresh2", "fresh3")
+    f"public_{name}": DATA / "public" / f"{name}.txt" for name in ("tuning", "held_out", "fresh", "fresh2", "fresh3", "fresh4")
 }
 #: Words before "of" that name a quantity or a framing, so the head is after "of" ("a couple of horses").
 QUANTITY_WORDS = frozenset(
