@@ -146,7 +146,13 @@ def _clauses(sentence: str) -> list[tuple[str, bool]]:
     k = 0
     while k < len(words):
         marker = _marker_at(words, breaks, k)
+        if marker is None and k > 0 and any(mark in text[tokens[k - 1][2] : tokens[k][1]] for mark in ".;!"):
+            marker = (0, False)  # a new sentence, or a semicolon's clause
         if marker is not None:
+            if marker[0] == 0:
+                cuts.append((k, k, False))
+                k += 1
+                continue
             length, reverse = marker
             cuts.append((k, k + length, reverse))
             k += length
