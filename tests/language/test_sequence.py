@@ -98,3 +98,8 @@ def test_dev_set_reads_as_annotated():
 
 def test_goals_are_goal_dataclasses():
     assert all(isinstance(g, Goal) for g in goal_sequence("put the cube in the box, then the ball on the book"))
+
+
+def test_a_full_stop_ends_a_clause_so_a_pronoun_clause_is_not_dropped():
+    assert triples("place the cube behind the tray, next set it in front of the tray. move the duck into the tray") == [
+        ("cube", "behind", "tray"), ("cube", "in front of", "tray"), ("duck", "in", "tray")]
