@@ -20,7 +20,11 @@ Measured:
   and as catalogue objects (the assets the phrases name, and the relation: what training needs).
 * With ``--drop``, utterances whose goal is uncertain (`narrated.demos.asr_goals.judge`: unparseable,
   naming no known object, or a word heard with probability below ``--min-probability``) are dropped:
-  the fraction dropped, and the goal accuracy over the utterances kept.
+  the fraction dropped, and the goal accuracy over the utterances kept: precision (right goals of those
+  kept) and recall (right goals kept, of all utterances with a goal). With ``--recover`` an uncertain
+  utterance is first read again (`narrated.demos.asr_goals.recover`: its audio alone, the object names and
+  relation phrases in the prompt, the beam's 5 best readings) and dropped only if no reading is sure; an
+  utterance in which two narrations ran together is first cut in two (`split_narrations`).
 
 ``--hints`` biases the decoder with the object names and relation phrases (prompt and hot words,
 `narrated.demos.asr_goals.decoder_hints`); ``--correct`` repairs the recognised text against the lexicon
@@ -29,8 +33,8 @@ Measured:
 Usage::
 
     python benchmarks/asr_accuracy.py [--scripts 6] [--utterances 10] [--model bundled]
-        [--prompt none|default|catalogue] [--no-vad] [--hints] [--correct] [--drop [--min-probability P]]
-        [--seed S]
+        [--prompt none|default|catalogue] [--no-vad] [--hints] [--correct]
+        [--drop [--min-probability P] [--recover]] [--seed S]
 """
 
 from __future__ import annotations
@@ -44,7 +48,7 @@ from pathlib import Path
 
 import numpy as np
 
-from narrated.demos.asr import BUNDLED, DEFAULT_PROMPT, transcribe_scored
+from narrated.demos.asr import BUNDLED, DEFAULT_PROMPT, transcribe_heard
 from narrated.demos.asr_goals import DEFAULT_MIN_PROBABILITY
 from narrated.demos.format import Cue
 from narrated.demos.transcripts import DEFAULT_PAUSE, extend_cues
@@ -118,18 +122,26 @@ def catalogue_goal(goal):
 
 def recognise(wav: Path, duration: float, args: argparse.Namespace) -> tuple[list[Cue], list, float]:
     """The recognised utterances (corrected with --correct), their judgements (None without --drop), seconds."""
-    from narrated.demos.asr_goals import decoder_hints, judge
+    from narrated.demos.asr_goals import decoder_hints, judge, judge_or_recover, split_narrations
 
     started = time.perf_counter()
     prompt, hotwords = decoder_hints() if args.hints else (prompt_text(args.prompt), None)
     hotwords = hotwords if args.hotwords else None
     options = {"cpu_threads": args.threads, "initial_prompt": prompt, "vad": not args.no_vad, "hotwords": hotwords}
-    scored = transcribe_scored(wav, model=args.model, pause=args.pause, **options)
-    seconds = time.perf_counter() - started
+    heard = transcribe_heard(wav, model=args.model, pause=args.pause, **options)
+    if args.recover:  # two narrations run together are cut in two first
+        heard = split_narrations(heard)
+    scored = [(cue, [w.probability for w in words]) for cue, words in heard]
     cues = extend_cues([cue for cue, _ in scored], duration) if scored else []
-    judgements = [judge(cue.text, probabilities if args.drop else (), min_probability=args.min_probability,
-                        correct=args.correct) for cue, (_, probabilities) in zip(cues, scored, strict=True)]
-    if args.correct:
+    if args.recover:  # a second, vocabulary-primed n-best reading of each utterance left uncertain
+        judgements = [judge_or_recover(wav, heard, cue.text, probabilities, min_probability=args.min_probability,
+                                       model=args.model)
+                      for cue, (heard, probabilities) in zip(cues, scored, strict=True)]
+    else:
+        judgements = [judge(cue.text, probabilities if args.drop else (), min_probability=args.min_probability,
+                            correct=args.correct) for cue, (_, probabilities) in zip(cues, scored, strict=True)]
+    seconds = time.perf_counter() - started
+    if args.correct or args.recover:
         cues = [Cue(c.start, c.end, j.text) for c, j in zip(cues, judgements, strict=True)]
     return cues, (judgements if args.drop else [None] * len(cues)), seconds
 
@@ -160,6 +172,7 @@ def measure_script(cues: list[Cue], duration: float, wav: Path, args: argparse.N
         "catalogue_goals": catalogue_goals,
         "dropped": dropped,
         "count_matches": len(recognised) == len(cues),
+        "recovered": sum(bool(j and j.recovered) for j in judgements),
         "seconds": seconds,
     }
 
@@ -173,9 +186,16 @@ def report_goals(results: list[dict]) -> None:
     kept = [(g, c) for g, c, d in rows if not d]
     print(f"dropped as uncertain: {n - len(kept)}/{n} = {(n - len(kept)) / n:.1%}")
     if kept:
+        right = sum(c for _, c in kept)
         print(f"kept utterances: goal exact {sum(g for g, _ in kept)}/{len(kept)} = "
               f"{sum(g for g, _ in kept) / len(kept):.1%}; catalogue objects + relation "
-              f"{sum(c for _, c in kept)}/{len(kept)} = {sum(c for _, c in kept) / len(kept):.3f}")
+              f"{right}/{len(kept)} = {right / len(kept):.3f}")
+        print(f"goals (catalogue objects + relation): precision {right}/{len(kept)} = {right / len(kept):.3f}, "
+              f"recall {right}/{n} = {right / n:.3f}; kept and exact over all {sum(g for g, _ in kept)}/{n} = "
+              f"{sum(g for g, _ in kept) / n:.3f}")
+    recovered = sum(r["recovered"] for r in results)
+    if recovered:
+        print(f"recovered by the second pass: {recovered} utterances")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -190,6 +210,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--hotwords", action="store_true", help="with --hints: also faster-whisper hot words (slow)")
     parser.add_argument("--correct", action="store_true", help="repair recognised text against the lexicon")
     parser.add_argument("--drop", action="store_true", help="drop utterances whose goal is uncertain")
+    parser.add_argument("--recover", action="store_true",
+                        help="with --drop: read each uncertain utterance again (asr_goals.recover) before dropping it")
     parser.add_argument("--min-probability", type=float, default=DEFAULT_MIN_PROBABILITY,
                         help="with --drop: lowest word probability of a kept utterance")
     parser.add_argument("--seed", type=int, default=0)
@@ -215,7 +237,7 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"model {args.model}; pause {args.pause} s; prompt {'hints' if args.hints else args.prompt}; "
         f"vad {not args.no_vad}; threads {args.threads}; correct {args.correct}; "
-        f"drop {f'below p {args.min_probability:g}' if args.drop else False}; seed {args.seed}"
+        f"drop {f'below p {args.min_probability:g}' if args.drop else False}; recover {args.recover}; seed {args.seed}"
     )
     print(f"audio: {args.scripts} scripts x {args.utterances} utterances, {audio_seconds:.0f} s in all")
     print(f"WER: {errors}/{words} = {errors / words:.3f}")

@@ -13,7 +13,8 @@ held-out and fresh sets are scored only when named.
 
 Public sets (`tests/language/data/public/`, sentences copied verbatim from COCO captions, LIBERO, CALVIN and
 ALFRED, annotated by the rule in its README): head noun + relation of every goal `parse_all` returns, or a
-refusal where no goal is expected; *mislabelled goals* counts the returned goals that are not expected.
+refusal where no goal is expected; *mislabelled goals* counts the returned goals that are not expected, and
+*mislabelled sure goals* those of confidence at least `UNSURE` (what `narrated ingest` keeps).
 `public_held_out`, `public_fresh` and `public_fresh2` (BridgeData V2) and `public_fresh3` / `public_fresh4`
 (Flickr30k captions, TEACh dialogue, Language-Table narration) are the sets never tuned on (see the README
 for which parser each was first scored with); the sets of several sources are also scored per source.
@@ -38,6 +39,7 @@ from pathlib import Path
 
 from narrated.goals import Goal
 from narrated.language import (
+    UNSURE,
     MultipleGoalsError,
     NegatedRelationError,
     ParseError,
@@ -50,9 +52,8 @@ DATA = Path(__file__).resolve().parents[1] / "tests" / "language" / "data"
 FIXTURE = DATA / "parser_fixture.jsonl"
 REAL_STYLE = {name: DATA / "real_style" / f"{name}.txt" for name in ("tuning", "held_out", "fresh", "fresh2")}
 #: Sentences copied from public datasets (`tests/language/data/public/README.md`).
-PUBLIC = {
-    f"public_{name}": DATA / "public" / f"{name}.txt" for name in ("tuning", "held_out", "fresh", "fresh2", "fresh3", "fresh4")
-}
+PUBLIC_SETS = ("tuning", "held_out", "fresh", "fresh2", "fresh3", "fresh4")
+PUBLIC = {f"public_{name}": DATA / "public" / f"{name}.txt" for name in PUBLIC_SETS}
 #: Words before "of" that name a quantity or a framing, so the head is after "of" ("a couple of horses").
 QUANTITY_WORDS = frozenset(
     "couple group bunch pair lot lots number herd flock pile piece pieces slice slices row set handful variety "
@@ -181,8 +182,13 @@ def load_public(path: Path) -> list[dict]:
 
 def parsed_goals(sentence: str, backend: str) -> list[Goal]:
     """Every goal the parser reads in a sentence (none when it refuses it)."""
+    return [parsed.goal for parsed in parsed_all(sentence, backend)]
+
+
+def parsed_all(sentence: str, backend: str) -> list:
+    """Every parse (`ParsedGoal`) the parser reads in a sentence (none when it refuses it)."""
     try:
-        return [parsed.goal for parsed in parse_all(sentence, backend)]
+        return parse_all(sentence, backend)
     except ParseError:
         return []
 
@@ -194,9 +200,13 @@ def _goal_heads(goals: list[Goal]) -> list[tuple[str, str, str]]:
 def evaluate_public(backend: str, entries: list[dict]) -> dict:
     """Head noun + relation accuracy of one backend on a public set, and the goals it mislabels."""
     started = time.perf_counter()
-    results = [(entry, parsed_goals(entry["sentence"], backend)) for entry in entries]
+    parses = [(entry, parsed_all(entry["sentence"], backend)) for entry in entries]
     seconds = time.perf_counter() - started
+    results = [(entry, [parsed.goal for parsed in got]) for entry, got in parses]
     rows = [(entry, _goal_heads(entry["goals"]), _goal_heads(got)) for entry, got in results]
+    # What a pipeline that drops unsure parses (`narrated ingest`) keeps: goals at or above UNSURE.
+    sure = [(p, entry) for entry, got in parses for p in got if p.confidence >= UNSURE]
+    sure_wrong = sum(_goal_heads([p.goal])[0] not in _goal_heads(entry["goals"]) for p, entry in sure)
     with_goals = [(want, got) for entry, want, got in rows if entry["goals"]]
     without = [(want, got) for entry, want, got in rows if not entry["goals"]]
     returned = sum(len(got) for _, _, got in rows)
@@ -206,6 +216,7 @@ def evaluate_public(backend: str, entries: list[dict]) -> dict:
         "goals": (sum(want == got for want, got in with_goals), len(with_goals)),
         "refusals": (sum(not got for _, got in without), len(without)),
         "mislabelled goals": (wrong, returned),
+        "mislabelled sure goals": (sure_wrong, len(sure)),
     }
     failures = [(e["sentence"], want, got) for e, want, got in rows if want != got]
     by_source: dict[str, list[int]] = {}

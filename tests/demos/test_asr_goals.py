@@ -72,3 +72,57 @@ def test_ingest_asr_drops_and_counts_uncertain_utterances(tmp_path: Path):
     assert len(summary["dropped"]) == 1 and "unparseable" in summary["dropped"][0]["reason"]
     narration = NVDDataset(tmp_path / "out").narration("narrated")
     assert len(narration) == 2 and narration[0].end <= 4.5 and narration[1].start >= 7.0
+
+
+def _words(text: str, start: float = 0.0):
+    from narrated.demos.asr import HeardWord
+
+    return [HeardWord(start + 0.3 * i, start + 0.3 * i + 0.25, " " + w, 0.9) for i, w in enumerate(text.split())]
+
+
+def test_two_narrations_run_together_are_cut_where_the_second_begins():
+    from narrated.demos.asr_goals import split_narrations
+
+    text = "So let me place the purple orange on top of the purple book, and I am putting the lego left of the bowl."
+    words = _words(text)
+    parts = split_narrations([(Cue(0.0, words[-1].end, text), words)])
+    assert [cue.text for cue, _ in parts] == [
+        "So let me place the purple orange on top of the purple book,",
+        "and I am putting the lego left of the bowl.",
+    ]
+    assert parts[0][0].end <= parts[1][0].start and parts[1][1][0].text == " and"
+    one = "put both the apple and the pear in the basket"  # one narration of two goals stays whole
+    assert len(split_narrations([(Cue(0.0, 3.0, one), _words(one))])) == 1
+
+
+def test_an_unsure_parse_is_dropped_like_an_improbable_word():
+    verdict = judge("a woman with a red umbrella with white dots on a bench")
+    assert verdict.goal is None and "unsure parse" in verdict.reason
+
+
+@pytest.mark.parametrize("readings, goal, reason", [
+    # the best reading names a certain goal, rivals far behind: recovered
+    ([("And the lego brick is out in front of the book.", -0.06),
+      ("And the leg brick is out in front of the mug.", -0.4)],
+     Goal("lego brick", "in front of", "book"), None),
+    # the first pass's own (doubted) goal is no rival
+    ([("Okay, I am putting the cube on the book.", -0.10), ("Okay, I am putting the cup on the book.", -0.13)],
+     Goal("cube", "on", "book"), None),
+    # another goal close behind: ambiguous, dropped
+    ([("Okay, I am putting the cube on the book.", -0.10), ("Okay, I am putting the ball on the book.", -0.15)],
+     None, "ambiguous"),
+    # the recogniser is unsure of every reading: dropped
+    ([("Okay, I am putting the cube on the book.", -0.9)], None, "unsure"),
+    # no reading names a goal: dropped
+    ([("the weather is lovely today", -0.1)], None, "names a certain goal"),
+])
+def test_recover_keeps_only_a_sure_unambiguous_second_reading(monkeypatch, readings, goal, reason):
+    from narrated.demos import asr
+    from narrated.demos.asr_goals import recover
+
+    monkeypatch.setattr(asr, "transcribe_alternatives", lambda *args, **kwargs: readings)
+    verdict = recover("clip.wav", 1.0, 3.0, heard="Okay, I am putting the cup on the book.")
+    assert verdict.goal == goal
+    assert verdict.recovered == (goal is not None)
+    if reason:
+        assert reason in verdict.reason

@@ -189,6 +189,79 @@ def transcribe_scored(
     Returns:
         (cue, word probabilities) per utterance.
     """
+    heard = transcribe_heard(media_path, model, pause, **options)
+    return [(cue, [w.probability for w in words]) for cue, words in heard]
+
+
+def transcribe_heard(
+    media_path: str | os.PathLike, model: str = BUNDLED, pause: float = DEFAULT_PAUSE, **options
+) -> list[tuple[Cue, list[HeardWord]]]:
+    """Like `transcribe`, with the recognised words of each utterance.
+
+    Returns:
+        (cue, its words) per utterance.
+    """
     words = transcribe_words(media_path, model=model, **options)
     cues = cues_from_words(words, pause=pause)
-    return [(cue, [w.probability for w in words if cue.start - 1e-6 <= w.start < cue.end + 1e-6]) for cue in cues]
+    return [
+        (cue, [w for w in words if w.text.strip() and cue.start - 1e-6 <= w.start < cue.end + 1e-6]) for cue in cues
+    ]
+
+
+@functools.lru_cache(maxsize=2)
+def _audio(media_path: str):
+    from faster_whisper.audio import decode_audio
+
+    return decode_audio(media_path, sampling_rate=16000)
+
+
+def transcribe_alternatives(
+    media_path: str | os.PathLike,
+    start: float,
+    end: float,
+    model: str = BUNDLED,
+    initial_prompt: str | None = DEFAULT_PROMPT,
+    hotwords: str | None = None,
+    alternatives: int = 5,
+    cpu_threads: int = 1,
+    compute_type: str = "int8",
+) -> list[tuple[str, float]]:
+    """The `alternatives` best readings of the speech between `start` and `end` (seconds), best first.
+
+    A second look at one utterance: the clip is decoded alone by beam search, keeping the beam's n best
+    hypotheses (CTranslate2's ``num_hypotheses``) instead of only the first, each with its average log
+    probability per token (faster-whisper's ``avg_logprob``).
+
+    Raises:
+        ASRError: as `transcribe_words`.
+    """
+    if audio_stream_count(media_path) == 0:
+        raise ASRError(f"{media_path}: has no audio track to recognise; pass --transcript FILE instead of --asr")
+    from faster_whisper.audio import pad_or_trim
+    from faster_whisper.tokenizer import Tokenizer
+
+    whisper = _load(resolve_model(model), cpu_threads, compute_type)
+    audio = _audio(str(media_path))
+    clip = audio[max(0, int(start * 16000)) : max(0, int(end * 16000))]
+    if len(clip) < 1600:  # under 0.1 s: nothing to read
+        return []
+    features = pad_or_trim(whisper.feature_extractor(clip)[..., :-1])
+    tokenizer = Tokenizer(whisper.hf_tokenizer, whisper.model.is_multilingual, task="transcribe", language="en")
+    previous = tokenizer.encode(" " + initial_prompt.strip()) if initial_prompt else []
+    prompt = whisper.get_prompt(tokenizer, previous, without_timestamps=True, hotwords=hotwords or None)
+    result = whisper.model.generate(
+        whisper.encode(features),
+        [prompt],
+        beam_size=max(5, alternatives),
+        num_hypotheses=alternatives,
+        return_scores=True,
+        max_length=whisper.max_length,
+        suppress_blank=True,
+        suppress_tokens=[-1],
+    )[0]
+    readings = []
+    for tokens, score in zip(result.sequences_ids, result.scores, strict=True):
+        # CTranslate2 scores are cumulative log probabilities over the length (length penalty 1).
+        readings.append((tokenizer.decode(tokens).strip(), float(score) * len(tokens) / (len(tokens) + 1)))
+    return readings
+

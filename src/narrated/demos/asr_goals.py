@@ -26,7 +26,7 @@ import difflib
 import functools
 import re
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 #: Minimum recogniser probability of every word of a kept utterance (chosen on validation narrations;
 #: see docs/language.md).
@@ -54,12 +54,16 @@ class Judgement:
         goal: the parsed goal, or None when dropped.
         reason: why it was dropped (None when kept).
         corrections: the replacements made ("left on -> left of", "tenderine -> tangerine").
+        recovered: the goal comes from a second reading of the utterance's audio (`recover`).
+        confidence: the parser's confidence in the goal (`narrated.language.ParsedGoal.confidence`).
     """
 
     text: str
     goal: object | None
     reason: str | None
     corrections: tuple[str, ...] = ()
+    recovered: bool = False
+    confidence: float = 1.0
 
 
 def object_names(objects: Sequence[str] | None = None) -> list[str]:
@@ -143,7 +147,7 @@ def judge(text: str, probabilities: Sequence[float] = (), objects: Sequence[str]
         min_probability: drop the utterance when any word is less probable than this.
         correct: repair the text first (`correct_text`).
     """
-    from narrated.language import ParseError, parse_goal
+    from narrated.language import UNSURE, ParseError, parse
     from narrated.sim.assets import lookup
 
     corrections: tuple[str, ...] = ()
@@ -151,9 +155,12 @@ def judge(text: str, probabilities: Sequence[float] = (), objects: Sequence[str]
     if correct:
         text, corrections = correct_text(text, objects)
     try:
-        goal = parse_goal(text)
+        parsed = parse(text)
     except ParseError as error:
         return Judgement(text, None, f"unparseable ({error.reason})", corrections)
+    goal = parsed.goal
+    if parsed.confidence < UNSURE:  # the parser's own doubt counts as the recogniser's does
+        return Judgement(text, None, f"unsure parse (confidence {parsed.confidence:.2f})", corrections)
     names = set(object_names(objects))
     for phrase in (goal.subject, goal.object):
         words = phrase.split()
@@ -166,7 +173,7 @@ def judge(text: str, probabilities: Sequence[float] = (), objects: Sequence[str]
     if lowest is not None and lowest < min_probability:
         return Judgement(text, None, f"a goal word was heard with probability {lowest:.2f} < {min_probability:g}",
                          corrections)
-    return Judgement(text, goal, None, corrections)
+    return Judgement(text, goal, None, corrections, confidence=parsed.confidence)
 
 
 def goal_word_probability(text: str, probabilities: Sequence[float], objects: Sequence[str] | None = None):
@@ -181,3 +188,142 @@ def goal_word_probability(text: str, probabilities: Sequence[float], objects: Se
     chosen = [p for core, p in zip(cores, probabilities, strict=True)
               if core in name_words or core in RELATION_WORDS or (core.isalpha() and core not in known)]
     return min(chosen) if chosen else None
+
+
+_COLOURS = ("white", "black", "red", "green", "blue", "yellow", "orange", "purple")
+
+#: Least average log probability per token of the second reading that recovers a goal, and the margin by
+#: which it must beat a reading with another goal (chosen on seeds 1-2 of benchmarks/asr_accuracy.py, not
+#: on the reported seed 0; see docs/language.md).
+MIN_RECOVERY_LOGPROB = -0.45
+RECOVERY_MARGIN = 0.1
+
+
+def _catalogue_goal(goal) -> tuple:
+    from narrated.sim.assets import lookup
+
+    subject, obj = lookup(goal.subject), lookup(goal.object)
+    return (subject.name if subject else goal.subject, goal.relation, obj.name if obj else goal.object)
+
+
+def recover(media, start: float, end: float, heard: str, objects: Sequence[str] | None = None,
+            model: str | None = None, alternatives: int = 5) -> Judgement:
+    """A second look at an utterance whose goal was uncertain: its audio alone, decoded again with the scene's
+    object names and the relation phrases in the prompt (`decoder_hints`), keeping the beam's `alternatives`
+    best readings (`narrated.demos.asr.transcribe_alternatives`).
+
+    The best reading that names a certain goal (`judge`) is kept when the recogniser is sure enough of it
+    (average log probability per token at least `MIN_RECOVERY_LOGPROB`), its parse is plain (confidence 1),
+    and no reading with another goal comes within `RECOVERY_MARGIN` of it (the first reading's own goal, which
+    was doubted, is no rival); otherwise the utterance stays dropped.
+
+    Args:
+        media: the audio or video file.
+        start, end: the utterance's first and last word times, in seconds.
+        heard: the first reading (returned, with the reason, when nothing is recovered).
+        objects: the scene's object names (None: the catalogue's).
+        model: the recogniser (`narrated.demos.asr.resolve_model`; None: the bundled one).
+    """
+    from narrated.demos.asr import BUNDLED, transcribe_alternatives
+
+    prompt, _ = decoder_hints(objects)
+    prompt = f"{prompt} Colours: {', '.join(_COLOURS)}."
+    readings = transcribe_alternatives(media, max(0.0, start - 0.2), end + 0.3, model=model or BUNDLED,
+                                       initial_prompt=prompt, alternatives=alternatives)
+    certain = [(judge(text, (), objects), logprob) for text, logprob in readings]
+    # A second reading is itself a guess: only a plainly read goal counts (parser confidence 1).
+    certain = [(verdict, logprob) for verdict, logprob in certain if verdict.goal is not None and
+               verdict.confidence >= 1.0]
+    if not certain:
+        return Judgement(heard, None, f"no reading of {len(readings)} on a second pass names a certain goal")
+    best, best_logprob = certain[0]
+    goal = _catalogue_goal(best.goal)
+    # The first reading's goal was doubted (a goal word heard improbably): a second reading of it is no rival.
+    first = judge(heard, (), objects)
+    doubted = _catalogue_goal(first.goal) if first.goal is not None else None
+    rival = next((lp for verdict, lp in certain[1:] if _catalogue_goal(verdict.goal) not in (goal, doubted)), None)
+    if best_logprob < MIN_RECOVERY_LOGPROB:
+        return Judgement(heard, None, f"second pass unsure (log probability {best_logprob:.2f} < "
+                                      f"{MIN_RECOVERY_LOGPROB:g}: {best.text!r})")
+    if rival is not None and best_logprob - rival < RECOVERY_MARGIN:
+        return Judgement(heard, None, f"second pass ambiguous ({best.text!r} or another goal)")
+    return Judgement(best.text, best.goal, None, best.corrections, recovered=True)
+
+
+def split_narrations(heard: Sequence[tuple]) -> list[tuple]:
+    """Utterances with two narrations run together (no pause between them: "... on top of the purple book,
+    and I am putting the lego block left of the bowl") cut in two where the second goal's clause begins.
+
+    Args:
+        heard: (cue, its recognised words) per utterance (`narrated.demos.asr.transcribe_heard`).
+
+    Returns:
+        The same, with each such utterance replaced by its two parts, each timed to its own words.
+    """
+    from narrated.demos.format import Cue
+
+    out = []
+    for cue, words in heard:
+        cut = _second_narration(words)
+        if cut is None:
+            out.append((cue, words))
+            continue
+        for part in (words[:cut], words[cut:]):
+            out.append((Cue(part[0].start, max(w.end for w in part), " ".join(w.text.strip() for w in part)), part))
+    return out
+
+
+_LINKS = frozenset({"and", "then", "so", "now", "okay", "alright"})
+
+
+def _second_narration(words: Sequence) -> int | None:
+    """Index of the word that starts a second narration in `words`, or None when they state one goal."""
+    from narrated.language import ParseError, parse_all
+    from narrated.language.tokenize import clause_breaks, tokenize_with_offsets
+
+    text = " ".join(w.text.strip() for w in words)
+    try:
+        goals = parse_all(text)
+    except ParseError:
+        return None
+    if len(goals) < 2 or goals[0].goal.subject == goals[1].goal.subject:
+        return None
+    tokens, breaks = tokenize_with_offsets(text), clause_breaks(text)
+    first_end, second_start = goals[0].object_span[1], goals[1].subject_span[0]
+    # The clause of the second goal begins after punctuation, or at a linking word before its subject.
+    start = next((k for k in range(first_end, second_start + 1) if breaks[k]), None)
+    if start is None:
+        start = next((k for k in range(first_end, second_start) if tokens[k][0] in _LINKS), None)
+    if start is None or start == 0:
+        return None
+    starts, offset = [], 0
+    for word in words:  # the words are joined by single spaces in `text`
+        starts.append(offset)
+        offset += len(word.text.strip()) + 1
+    cut = next((index for index, begins in enumerate(starts) if begins >= tokens[start][1]), None)
+    return cut if cut else None
+
+
+def judge_or_recover(media, heard, text: str, probabilities: Sequence[float] = (),
+                     objects: Sequence[str] | None = None, min_probability: float = DEFAULT_MIN_PROBABILITY,
+                     model: str | None = None) -> Judgement:
+    """`judge` an utterance; if its goal is uncertain, `recover` it from its audio before giving up.
+
+    Args:
+        media: the audio or video file.
+        heard: the utterance as recognised, timed to its words (a `Cue`).
+        text: its text (the cue's, or a stretched copy's).
+        probabilities, objects, min_probability: as `judge`.
+        model: as `recover`.
+
+    Returns:
+        The first judgement if it is certain, else the second pass's; a drop gives both reasons.
+    """
+    verdict = judge(text, probabilities, objects, min_probability)
+    if verdict.goal is not None:
+        return verdict
+    second = recover(media, heard.start, heard.end, text, objects, model)
+    if second.goal is not None:
+        return second
+    return replace(verdict, reason=f"{verdict.reason}; read again: {second.reason}")
+
