@@ -10,7 +10,9 @@ top, is imported only when its command runs.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import errno
+import functools
 import importlib
 import io
 import os
@@ -20,6 +22,7 @@ import signal
 import sys
 import threading
 import traceback
+import typing
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import NamedTuple
@@ -27,6 +30,7 @@ from typing import NamedTuple
 import tyro
 
 from narrated.errors import (
+    COUNT_LIMITS,
     PATH_RULES,
     ConfigError,
     NarratedError,
@@ -170,7 +174,7 @@ def _terminate(signum: int, frame: object) -> None:
 
 def _parse(argv: list[str], command: str | None):
     """The command's config and name; tyro's multi-line usage errors become one line."""
-    configs = {name: importlib.import_module(entry.config).Config for name, entry in COMMANDS.items()}
+    configs = {name: show_bounds(importlib.import_module(entry.config).Config) for name, entry in COMMANDS.items()}
     captured = io.StringIO()
     try:
         with contextlib.redirect_stderr(captured), deferred_validation(), _readable_width():
@@ -212,6 +216,36 @@ def _readable_width() -> Iterator[None]:
             os.environ.pop("COLUMNS", None)
         else:
             os.environ["COLUMNS"] = previous
+
+
+def show_bounds(cls: type) -> type:
+    """`cls`, its fields that `narrated.errors.COUNT_LIMITS` bounds annotated so that ``--help`` shows the bound after
+    the default (``(default: 15; at most 10000)``), nested configs' fields too; returns `cls` itself (the CLI still
+    builds that class). The bound is read from `COUNT_LIMITS`, the table the check uses, so the two cannot differ."""
+    if cls in _SHOWN:
+        return cls
+    _SHOWN.add(cls)
+    hints = typing.get_type_hints(cls, include_extras=True)
+    for field in dataclasses.fields(cls):
+        hint = hints[field.name]
+        inner = typing.get_args(hint)[0] if typing.get_origin(hint) is typing.Annotated else hint
+        if dataclasses.is_dataclass(inner):
+            show_bounds(inner)
+            continue
+        limit = COUNT_LIMITS.get(field.name)
+        if limit is None:
+            continue
+        owner = next(c for c in cls.__mro__ if field.name in getattr(c, "__annotations__", {}))
+        hint_text = functools.partial(_bound_hint, limit.most)
+        owner.__annotations__[field.name] = typing.Annotated[hint, tyro.conf.arg(help_behavior_hint=hint_text)]
+    return cls
+
+
+_SHOWN: set[type] = set()
+
+
+def _bound_hint(most: int, default: str) -> str:
+    return f"(default: {default}; at most {most})"
 
 
 def _refuse_empty_paths(argv: list[str]) -> None:

@@ -332,7 +332,8 @@ FIELD_RULES: dict[str, tuple[str, Any]] = {
         "finetune_epochs", "batch_size", "rgb_batch_size", "k", "min_demos", "max_demos", "test_episodes",
         "eval_episodes", "curve_episodes", "train_freq", "gradient_steps", "rgb_gradient_steps",
         "target_update_interval", "exploration_every", "synthesis_samples", "embed_dim", "hidden",
-        "buffer_size", "episodes", "relations_timesteps", "stride", "detect_stride")},
+        "buffer_size", "episodes", "relations_timesteps", "stride", "detect_stride", "keyframe_interval",
+        "torch_threads")},
     **{name: ("min", 0) for name in (
         "seed", "eval_every", "curve_every", "checkpoint_every", "learning_starts", "narrated_negatives",
         "later_negatives", "ablation_seeds", "sweep_seeds", "reference_negatives", "any_negatives",
@@ -422,6 +423,11 @@ COUNT_LIMITS: dict[str, CountLimit] = {
     "n_frames": CountLimit(10_000_000, "frames of one video, over 46 hours at 60 fps; a larger count is a damaged "
                                        "record or a typo"),
     "ablation_seeds": CountLimit(100, "each seed is a whole training run"),
+    "seeds": CountLimit(100, "each seed is a whole training run"),
+    "sweep_seeds": CountLimit(100, "each seed is a whole training run"),
+    "fps": CountLimit(1000, "frames per second; a dataset above it is refused when it is read"),
+    "keyframe_interval": CountLimit(100_000, "frames between keyframes; a video has fewer"),
+    "torch_threads": CountLimit(1024, "threads of one process; more only adds switching"),
 }
 
 
@@ -446,7 +452,7 @@ def check_value(name: str, value: Any, rule: tuple[str, Any] | None = None, limi
         return
     _apply(name, value, *rule)
     limit = COUNT_LIMITS.get(limit_of or name)
-    if limit is not None and isinstance(value, numbers.Integral) and value > limit.most:
+    if limit is not None and isinstance(value, numbers.Real) and not isinstance(value, bool) and value > limit.most:
         raise ConfigError(f"{flag(name)} must be at most {limit.most}, got {value}; {limit.why}")
 
 
