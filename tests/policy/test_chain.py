@@ -50,6 +50,8 @@ def test_a_pronoun_and_a_colourless_mention_name_the_same_object():
     ("put the small duck in the box", "cannot tell objects apart by 'small'"),
     ("put the second duck in the box", "'second' picks one of several"),
     ("put the ducks in the box", "'ducks' asks for several"),
+    ("put the three ducks in the box", "'three' asks for a count"),
+    ("put the 2 cubes in the box", "'2' asks for a count"),
     ("put the duck in the red box, then put the cube in the blue box and the ball in the box", "'box' could be the "
      "red box or the blue box"),
     ("put the duck in the box, then put the tray left of the bowl", "cannot use 'tray' as the subject"),

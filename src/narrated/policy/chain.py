@@ -29,7 +29,7 @@ import numpy as np
 from narrated.config.instruct import Config, InstructionError
 from narrated.goals import DIRECTIONAL, RELATIONS, Goal
 from narrated.language import ParseError
-from narrated.language.sequence import SequencedGoal, parse_sequence
+from narrated.language.sequence import SequencedGoal, UnsupportedInstructionError, parse_sequence
 from narrated.policy.envs.clutter import Placed
 from narrated.policy.envs.place import ACTIONS, REGION_CENTRE, REGION_SIZE, PlaceObjectEnv
 from narrated.policy.envs.tasks import (
@@ -159,6 +159,10 @@ def ground(phrase: str) -> Mention:
     """The catalogue asset and colour a noun phrase names; `InstructionError` naming a word it cannot honour."""
     spec = lookup(phrase)
     words = phrase.lower().replace("-", " ").split()
+    count = next((w for w in words if w in COUNTS or w.isdigit()), None)
+    if count is not None:
+        raise InstructionError(f"{phrase!r}: {count!r} asks for a count; a goal moves one object, e.g. 'the "
+                               f"{(spec.name if spec else words[-1].rstrip('s'))}'")
     singular = lookup(" ".join([*words[:-1], words[-1][:-1]])) if words[-1].endswith("s") else None
     if spec is None and singular is not None:
         raise InstructionError(f"{phrase!r}: {words[-1]!r} asks for several; a goal moves one object, e.g. "
@@ -186,8 +190,6 @@ def _contains(words: list[str], name: list[str]) -> bool:
 def _why_not(word: str, spec: AssetSpec) -> str:
     if word in OTHER_COLOURS:
         return f"there is no {word} {spec.name}: the catalogue's colours are {', '.join(COLORS)}"
-    if word in COUNTS or word.isdigit():
-        return f"{word!r} asks for a count; a goal moves one object, e.g. 'the {spec.name}'"
     if word in ORDINALS:
         return f"{word!r} picks one of several by order, which the scene cannot tell; name it by its colour"
     return f"the robot cannot tell objects apart by {word!r}; name the {spec.name} by its colour"
@@ -199,7 +201,8 @@ def read_goals(sentence: str) -> tuple[SequencedGoal, ...]:
         return parse_sequence(sentence)
     except ParseError as error:
         known = ", ".join(RELATIONS)
-        hint = "" if known in str(error) else f"; supported relations: {known}"
+        hint = "" if known in str(error) or isinstance(error, UnsupportedInstructionError) else (
+            f"; supported relations: {known}")
         raise InstructionError(f"{error}{hint}") from error
 
 
