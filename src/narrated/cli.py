@@ -34,6 +34,7 @@ from narrated.errors import (
     PATH_RULES,
     ConfigError,
     NarratedError,
+    PathError,
     Terminated,
     check_fields,
     check_paths,
@@ -262,6 +263,11 @@ def _refuse_empty_paths(argv: list[str]) -> None:
 def _prepare(config) -> None:
     """Check the config before any work: the shared field rules (`narrated.errors.check_fields`), its own
     `validate()`, then its files and folders (`narrated.errors.check_paths`, its own `check_paths()`)."""
+    try:
+        os.getcwd()
+    except FileNotFoundError:  # every relative path would read as "No such file"
+        raise PathError("the working folder no longer exists (deleted or moved while the shell was in it); cd into "
+                        "an existing folder and run the command again") from None
     check_fields(config)
     if callable(getattr(config, "validate", None)):
         config.validate()

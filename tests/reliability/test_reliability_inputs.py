@@ -254,3 +254,13 @@ def test_console_markup_in_a_path_is_printed_as_it_is(cli, tmp_path):
     assert "[red]nvd:" in outcome.out
     assert (tmp_path / "work" / "[red]nvd" / "meta" / "info.json").is_file()
     assert_nothing_half_written(tmp_path)
+
+
+@pytest.mark.parametrize("argv", [("generate", "--out", "ds", "--videos", "1"), ("export", "--data", "x", "--out", "y")])
+def test_a_deleted_working_folder_is_named_as_such(argv, cli, tmp_path, monkeypatch):
+    gone = tmp_path / "gone"
+    gone.mkdir()
+    monkeypatch.chdir(gone)
+    gone.rmdir()
+    outcome = cli(list(argv))
+    assert_one_line_error(outcome, argv[0], 2, "the working folder no longer exists")
