@@ -23,10 +23,12 @@ import os
 import re
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol, get_args
+from typing import Any, Literal, Protocol, get_args
 
-from narrated.config.choices import ExecutorKind
 from narrated.errors import ConfigError
+
+#: Where work runs: a local process pool, or Ray tasks.
+ExecutorKind = Literal["local", "ray"]
 
 #: The executors `--executor` names.
 EXECUTORS: tuple[str, ...] = get_args(ExecutorKind)

@@ -182,8 +182,8 @@ def test_table2b_writes_a_row_per_relation_and_split(tmp_path):
 def test_shipped_policy_carries_out_every_relation():
     # the package's default policy is the six-relation one and does what it is told on fixed test layouts
     # (a policy of random weights lands in the goal relation about a third of the time, directional ones included)
+    from narrated.policy.evaluate import evaluate_relations
     from narrated.policy.instruct import load
-    from narrated.policy.table2b import evaluate_relations
 
     policy = load(None)
     assert policy.task == "relations" and policy.obs_mode == "object"

@@ -242,7 +242,7 @@ def test_secret_values_of_options_and_the_environment_are_masked_anywhere(monkey
 
 
 def test_saved_records_are_masked(tmp_path):
-    from narrated.demos.format import write_json
+    from narrated.atomic import write_json
 
     record = {"config": {"out": f"sftp://bob:{SECRET}@host/ds", "storage_options": {"password": "hunter2!",
                                                                                      "port": 22}},

@@ -5,9 +5,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from narrated.config.choices import ExecutorKind, ObsMode, RewardKind, Task
+from narrated.config.choices import ObsMode, RewardKind, Task
 from narrated.config.train_policy import check_run_seeds
 from narrated.errors import ConfigError, check_fields, holds_policy_checkpoint, input_path, validate_on_init
+from narrated.executors import ExecutorKind, check_executor
 
 #: Relation sampling weights of Table 2b's six-relation runs and the shipped policy (in, on, behind, in front of,
 #: left of, right of): the two precise tasks twice as often as each directional one (docs/policy.md says why).
@@ -80,8 +81,6 @@ class Config:
 
     def validate(self) -> None:
         """Raise `narrated.errors.ConfigError` for a setting out of range or inconsistent with another."""
-        from narrated.executors import check_executor
-
         check_fields(self)
         check_executor(self.executor, self.ray_address, self.gpus_per_run)
         check_run_seeds("seeds", self.seeds)

@@ -5,8 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from narrated.config.choices import ExecutorKind
 from narrated.errors import ConfigError, check_fields, flag, validate_on_init
+from narrated.executors import ExecutorKind, check_executor
 
 
 @dataclass(frozen=True)
@@ -53,7 +53,6 @@ class Config:
     def validate(self) -> None:
         """Raise `narrated.errors.ConfigError` for a setting out of range or inconsistent with another."""
         check_fields(self)
-        from narrated.executors import check_executor
         from narrated.seeds import MAX_BENCHMARK_SEEDS, MAX_BENCHMARK_VIDEOS
 
         check_executor(self.executor, self.ray_address)

@@ -13,8 +13,6 @@ ObsMode = Literal["object", "rgb"]
 #: The policy's reward: R_gt (the ground-truth rule), R_d (the learned reward detector) or R_d+progress (R_d plus
 #: the gain of the detector's learned progress on every step).
 RewardKind = Literal["oracle", "learned", "learned-dense"]
-#: Where work runs: a local process pool, or Ray tasks.
-ExecutorKind = Literal["local", "ray"]
 #: The policy's task: the paper's "in", or all six relations.
 Task = Literal["in", "relations"]
 #: How a multi-relation policy is told the relation.

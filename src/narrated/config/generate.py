@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from narrated.config.choices import ExecutorKind, Split
+from narrated.config.choices import Split
 from narrated.errors import ConfigError, check_fields, validate_on_init
+from narrated.executors import ExecutorKind, check_executor
 
 
 @dataclass(frozen=True)
@@ -56,7 +57,6 @@ class Config:
     def validate(self) -> None:
         """Raise `narrated.errors.ConfigError` for a setting out of range or inconsistent with another."""
         check_fields(self)
-        from narrated.executors import check_executor
         from narrated.storage import parse_options
 
         check_executor(self.executor, self.ray_address)

@@ -6,8 +6,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal, get_args
 
-from narrated.config.choices import ExecutorKind
 from narrated.errors import check_fields, validate_on_init
+from narrated.executors import ExecutorKind, check_executor
 
 #: A stage of the pipeline, in the order they run.
 StageName = Literal["data", "rewards", "figures", "quality", "policies", "relations", "report"]
@@ -37,7 +37,5 @@ class Config:
 
     def validate(self) -> None:
         """Raise `narrated.errors.ConfigError` for a setting out of range or inconsistent with another."""
-        from narrated.executors import check_executor
-
         check_fields(self)
         check_executor(self.executor, self.ray_address)

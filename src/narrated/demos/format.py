@@ -18,26 +18,22 @@ ground truth, for evaluation only: training code reads them never.
 Every file is written to a temporary name in its final folder and renamed into place, so no
 half-written file is ever visible under its real name.
 
-This module holds the format's constants, its atomic writers and WebVTT; the mp4 encoder and decoder are
-`narrated.demos.video_io`, the checked reader of a dataset folder `narrated.demos.dataset.NVDDataset`.
-Their public names are importable from here too.
+This module holds the format's constants, its writers (atomic, through `narrated.atomic`) and WebVTT; the
+mp4 encoder and decoder are `narrated.demos.video_io`, the checked reader of a dataset folder
+`narrated.demos.dataset.NVDDataset`. Their public names are importable from here too.
 """
 
 from __future__ import annotations
 
 import importlib
-import json
 import os
 import re
-import tempfile
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from narrated.errors import NarratedError, masked_record
-from narrated.folders import created_mode
+from narrated.atomic import atomic_path, write_json
+from narrated.errors import NarratedError
 
 #: 2: simulated frames record the robot: ``gripper_state`` (x, y, z of the fingertips in m, finger opening
 #: in rad) and ``gripper_command`` (the teacher's commanded x, y, z and 1.0 closed / 0.0 open).
@@ -68,30 +64,6 @@ class Cue:
 
 
 # ---------------------------------------------------------------------------------------------- writing
-
-
-@contextmanager
-def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
-    """Yield a temporary path beside `path`; rename it onto `path` only if the block succeeds."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}", dir=path.parent)
-    os.close(fd)
-    tmp_path = Path(tmp)
-    try:
-        yield tmp_path
-        os.chmod(tmp_path, created_mode())  # mkstemp makes 0600 files; a new file follows the umask (0644 at 022)
-        os.replace(tmp_path, path)
-    finally:
-        if tmp_path.exists():
-            tmp_path.unlink()
-
-
-def write_json(path: str | os.PathLike, data: Any) -> None:
-    """Write `data` as indented JSON, atomically, its secrets masked (`narrated.errors.masked_record`: a store URL's
-    credentials, secret-named options), since records such as a run's config are shared with the data."""
-    with atomic_path(path) as tmp:
-        tmp.write_text(json.dumps(masked_record(data), indent=2, sort_keys=True) + "\n", encoding="utf-8")
 
 
 def write_info(root: str | os.PathLike, info: dict[str, Any]) -> None:

@@ -26,8 +26,9 @@ from rich.markup import escape
 from tqdm import tqdm
 
 from narrated import __version__
+from narrated.atomic import atomic_path, write_json
 from narrated.config.generate import Config
-from narrated.demos.format import DatasetError, atomic_path, read_vtt, write_info, write_json, write_table
+from narrated.demos.format import DatasetError, read_vtt, write_info, write_table
 from narrated.demos.perform import (  # noqa: F401  (speak_cues, write_video_record importable from here as before)
     speak_cues,
     teacher_config,

@@ -30,11 +30,12 @@ import imageio_ffmpeg
 import pyarrow as pa
 
 from narrated import __version__
+from narrated.atomic import write_json
 from narrated.config.ingest import Config
 from narrated.demos.asr import ASRError, transcribe_scored
 from narrated.demos.asr_goals import judge, object_names
 from narrated.demos.dataset import NVDDataset
-from narrated.demos.format import Cue, DatasetError, box_struct_type, write_info, write_json, write_table, write_vtt
+from narrated.demos.format import Cue, DatasetError, box_struct_type, write_info, write_table, write_vtt
 from narrated.demos.lerobot_ingest import ingest_lerobot
 from narrated.demos.segment import segment
 from narrated.demos.transcripts import extend_cues, read_transcript, validate_cues

@@ -33,7 +33,8 @@ def write_video_record(scene, config: Config, root: Path, seed: int) -> dict[str
     """Perform one video in `scene` and write its mp4, WebVTT, frame table (and audio), then its record."""
     import numpy as np
 
-    from narrated.demos.format import Cue, write_json, write_table, write_vtt
+    from narrated.atomic import write_json
+    from narrated.demos.format import Cue, write_table, write_vtt
     from narrated.demos.video_io import write_video
     from narrated.sim.teacher import Teacher
 
@@ -113,7 +114,7 @@ def speak_cues(cues, duration: float, path: Path, seed: int, rate: int = 16000) 
 
     import numpy as np
 
-    from narrated.demos.format import atomic_path
+    from narrated.atomic import atomic_path
 
     track = np.zeros(int(np.ceil(duration * rate)) + 1, dtype=np.int16)
     voices = ("en-us", "en-gb", "en-us+m3")

@@ -7,7 +7,8 @@ import os
 from collections.abc import Iterator
 from pathlib import Path
 
-from narrated.demos.format import DatasetError, atomic_path
+from narrated.atomic import atomic_path
+from narrated.demos.format import DatasetError
 from narrated.errors import NarratedError
 
 

@@ -30,13 +30,12 @@ from narrated.executors import Resources, check_executor, make_executor
 from narrated.policy import table2b
 from narrated.policy.checkpoint import load_policy
 from narrated.policy.envs.tasks import EPISODE_STEPS, weights_problem
+from narrated.policy.evaluate import evaluate_in, load_scorer
 from narrated.policy.table2b import (
     REACH_LEVEL,
     REWARD_NAMES,
     cell,
     device,
-    evaluate_in,
-    load_scorer,
     selections_to_reach,
 )
 from narrated.policy.train import Config as TrainConfig

@@ -93,7 +93,7 @@ def save_policy(model, directory: str | Path, obs_mode: ObsMode, config: dict, t
     from safetensors.torch import save_file
 
     from narrated import __version__
-    from narrated.demos.format import atomic_path
+    from narrated.atomic import atomic_path
 
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)

@@ -17,8 +17,8 @@ from dataclasses import asdict, fields
 from pathlib import Path
 from typing import Any
 
+from narrated.atomic import write_json
 from narrated.config.train_policy import Config
-from narrated.demos.format import write_json
 from narrated.errors import ConfigError, flag
 
 #: The settings record of a run, in its folder.

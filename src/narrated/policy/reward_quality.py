@@ -30,9 +30,9 @@ from pathlib import Path
 import numpy as np
 from rich.console import Console
 
+from narrated.atomic import atomic_path, write_json
 from narrated.cachekeys import code_digest, settings_digest
 from narrated.config.benchmark_reward_quality import VALIDATION_SEED_SHIFT, Config
-from narrated.demos.format import atomic_path, write_json
 from narrated.goals import RELATIONS
 from narrated.policy.ranking import Rollout, collect_rollouts, rank_rollouts
 from narrated.reward.detector import RewardDetector

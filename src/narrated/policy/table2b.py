@@ -25,11 +25,12 @@ from narrated.errors import BenchmarkError
 from narrated.executors import Resources, make_executor
 from narrated.goals import RELATIONS
 from narrated.policy.checkpoint import load_policy
-from narrated.policy.envs.place import EPISODE_STEPS, PlaceObjectEnv
-from narrated.policy.evaluate import evaluate, sb3_actor
+from narrated.policy.envs.place import EPISODE_STEPS
+from narrated.policy.evaluate import SPLITS, evaluate_in, evaluate_relations, load_scorer, sb3_actor
+from narrated.policy.train import Config as TrainConfig
+from narrated.policy.train import train
 from narrated.seeds import TEST_SEED_START
 
-SPLITS = ("seen", "unseen")
 #: The table's name of each reward.
 REWARD_NAMES = {"oracle": "R_gt", "learned": "R_d", "learned-dense": "R_d+progress"}
 #: The learning-speed summary's success level: action selections until the curve first reaches it.
@@ -61,46 +62,9 @@ class RelationRun:
     policy_dir: str = ""
 
 
-def evaluate_relations(act, obs_mode: str, episodes: int, relations=RELATIONS, seed_start: int | None = None,
-                       goal_encoding: str = "onehot", splits=SPLITS) -> dict:
-    """{(relation, split): success by the rule} of a six-relation policy, `episodes` test episodes each."""
-    success = {}
-    for relation in relations:
-        for split in splits:
-            env = PlaceObjectEnv(obs_mode=obs_mode, split=split, relations=(relation,), goal_encoding=goal_encoding)
-            try:
-                start = TEST_SEED_START if seed_start is None else seed_start
-                success[relation, split] = evaluate(act, env, episodes, start)
-            finally:
-                env.close()
-    return success
-
-
-def evaluate_in(act, obs_mode: str, episodes: int) -> dict[str, float]:
-    """{split: success by the rule} of an "in" policy on ``PlaceObject-v0``'s test episodes, seen and unseen."""
-    success = {}
-    for split in SPLITS:
-        env = PlaceObjectEnv(obs_mode=obs_mode, split=split)
-        try:
-            success[split] = evaluate(act, env, episodes)
-        finally:
-            env.close()
-    return success
-
-
 def device(gpus_per_run: float) -> str:
     """The torch device of a run that Ray gave `gpus_per_run` GPUs: "cuda" with a GPU (or a share), else "cpu"."""
     return "cuda" if gpus_per_run > 0 else "cpu"
-
-
-def load_scorer(reward: str, detector: str | Path | None):
-    """The `RewardDetector` at `detector` for R_d and R_d+progress (None for R_gt, or to let training load the
-    shipped one)."""
-    if reward not in ("learned", "learned-dense") or detector is None:
-        return None
-    from narrated.reward.detector import RewardDetector
-
-    return RewardDetector.load(detector)
 
 
 def train_relations(reward: str, seed: int, timesteps: int, output: Path, test_episodes: int, obs: str = "object",
@@ -110,9 +74,6 @@ def train_relations(reward: str, seed: int, timesteps: int, output: Path, test_e
 
     `detector` is the reward detector folder of R_d (None: the shipped one).
     """
-    from narrated.policy.train import Config as TrainConfig  # deferred: policy.train imports this module
-    from narrated.policy.train import train
-
     torch.set_num_threads(1)
     if reward != "learned-dense":  # the progress weight is the dense reward's only
         train_overrides.pop("progress_scale", None)

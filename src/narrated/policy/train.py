@@ -23,10 +23,9 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 from narrated.config.train_policy import Config
 from narrated.policy.checkpoint import PolicyCheckpointError, load_policy, save_policy
 from narrated.policy.envs.place import EPISODE_STEPS, PlaceObjectEnv
-from narrated.policy.evaluate import evaluate, sb3_actor
+from narrated.policy.evaluate import evaluate, evaluate_relations, sb3_actor
 from narrated.policy.nets import PaperDQN, RandomShiftReplayBuffer, policy_kwargs, policy_name
 from narrated.policy.resume import check_resumable
-from narrated.policy.table2b import evaluate_relations
 from narrated.progressbar import PlainProgress, interactive
 from narrated.seeds import train_env_seed
 from narrated.staging import staged

@@ -106,7 +106,7 @@ def write_report(folder: str | Path, title: str, sections: list[Section], subtit
         "<body>\n" + "\n".join(body) + "\n</body></html>\n"
     )
     index = folder / "index.html"
-    from narrated.demos.format import atomic_path
+    from narrated.atomic import atomic_path
 
     with atomic_path(index) as tmp:  # a kill never leaves half a page under the real name
         tmp.write_text(page, encoding="utf-8")

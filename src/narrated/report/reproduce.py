@@ -33,11 +33,11 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from narrated import __version__
+from narrated.atomic import atomic_path, write_json
 from narrated.cachekeys import files_digest
 from narrated.config.benchmark_reward_quality import Config as QualityConfig
 from narrated.config.reproduce import STAGES, Config
 from narrated.demos.dataset import NVDDataset
-from narrated.demos.format import atomic_path, write_json
 from narrated.executors import Resources, make_executor
 from narrated.goals import RELATIONS
 from narrated.policy import benchmark as policy_benchmark

@@ -20,8 +20,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from narrated.atomic import atomic_path
 from narrated.cachekeys import Entry, code_digest, plain, settings_digest
-from narrated.demos.format import atomic_path
 from narrated.errors import ConfigError
 
 

@@ -15,7 +15,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from narrated.demos.format import write_json
+from narrated.atomic import write_json
 from narrated.errors import NarratedError, non_finite_tensor
 
 #: Written by this narrated: 2 = the model may have a progress head (``model.progress``).

@@ -57,7 +57,7 @@ def print_tables(rows: list[dict], sweep: list[dict], config, elapsed: float) ->
 
 def write_outputs(out: Path, rows: list[dict], sweep: list[dict], config, elapsed: float) -> None:
     """table.csv (long format), bias_sweep.csv, summary.json and table1.png."""
-    from narrated.demos.format import atomic_path, write_json
+    from narrated.atomic import atomic_path, write_json
 
     with atomic_path(out / "table.csv") as tmp, open(tmp, "w", newline="") as handle:
         writer = csv.writer(handle)
@@ -106,6 +106,6 @@ def _plot_table(path: Path, rows: list[dict]) -> None:
 
 
 def _atomic_png(path: Path):
-    from narrated.demos.format import atomic_path
+    from narrated.atomic import atomic_path
 
     return atomic_path(path)

@@ -80,7 +80,7 @@ class BoxExamples:
 
     def save(self, path: str | Path) -> None:
         """Write to an ``.npz`` file (strings as unicode arrays: loadable without pickle)."""
-        from narrated.demos.format import atomic_path
+        from narrated.atomic import atomic_path
 
         with atomic_path(path) as tmp, open(tmp, "wb") as handle:
             np.savez_compressed(

@@ -177,7 +177,7 @@ def save_trainer_state(folder: Path, epoch: int, optimizer, history: list[dict],
     """Write the optimizer moments, epoch, history and RNG state beside a checkpoint (for `--resume`)."""
     from safetensors.torch import save_file
 
-    from narrated.demos.format import atomic_path, write_json
+    from narrated.atomic import atomic_path, write_json
 
     tensors: dict[str, torch.Tensor] = {}
     scalars: dict[str, Any] = {}

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt  # without a display matplotlib picks its Agg backend itself
 
-from narrated.demos.format import atomic_path
+from narrated.atomic import atomic_path
 from narrated.goals import RELATIONS
 from narrated.reward.quality.alignment import track_signals
 from narrated.reward.quality.counterfactual import counterfactuals
