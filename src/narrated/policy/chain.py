@@ -344,7 +344,8 @@ def _place_references(references: list[str], rng: np.random.Generator) -> list[P
 
 
 def _goal_points(goals: tuple[ChainGoal, ...], placed: list[Placed]) -> list[tuple[np.ndarray, float]] | None:
-    """(point, the subject's footprint) of each directional goal; None if one is unreachable or not clear."""
+    """(point, the subject's footprint) of each directional goal; None if one is unreachable or on another
+    reference."""
     where = {p.key: p for p in placed}
     points: list[tuple[np.ndarray, float]] = []
     for goal in goals:
@@ -355,7 +356,9 @@ def _goal_points(goals: tuple[ChainGoal, ...], placed: list[Placed]) -> list[tup
         if not reachable(task, reference.xy):
             return None
         point = directional_goal_xy(goal.relation, reference.xy, footprint(reference.name), footprint(subject))
-        if not _clear(point, footprint(subject), [p for p in placed if p.key != goal.reference], points):
+        # not on another reference (they stay where they are); other goals' points may coincide: goals come one
+        # after the other, and the detector's check after each says whether a later one undid an earlier one
+        if any(np.linalg.norm(point - p.xy) < footprint(p.name) for p in placed if p.key != goal.reference):
             return None
         points.append((point, footprint(subject)))
     return points
