@@ -92,8 +92,10 @@ def _write_nvd_video(folder: LeRobotFolder, root: Path, video: Path, vid: str, e
         raise LeRobotError(f"{video} plays at {info.fps:g} fps but {folder.root}/meta/info.json says "
                            f"{folder.fps:g}; re-encode the video at the dataset's rate")
     key = folder.video_key
+    _check_spans(folder, video, episodes, info.duration)
+    episodes = sorted(episodes, key=lambda e: e[f"videos/{key}/from_timestamp"])  # cues in time order
     cues = [Cue(float(e[f"videos/{key}/from_timestamp"]), min(float(e[f"videos/{key}/to_timestamp"]), info.duration),
-                " ".join(next(t for t in e["tasks"] if t.strip()).split())) for e in episodes]
+                " ".join(next(t for t in e["tasks"] if isinstance(t, str) and t.strip()).split())) for e in episodes]
     write_vtt(root / "narration" / f"{vid}.vtt", cues)
     table = frame_table(vid, info)
     frame_boxes = [[] for _ in range(info.n_frames)]
@@ -113,6 +115,24 @@ def _write_nvd_video(folder: LeRobotFolder, root: Path, video: Path, vid: str, e
                                                                                    for e in episodes],
               "narration_segments": narration_segments(cues, info, k), "cues": len(cues)}
     return record, table, (info.width, info.height)
+
+
+def _check_spans(folder: LeRobotFolder, video: Path, episodes: list[dict[str, Any]], duration: float) -> None:
+    """Each episode's span lies within its video (one frame of slack at the end) and after the previous one's."""
+    key, slack = folder.video_key, 1.0 / folder.fps + 1e-6
+    previous = None
+    for episode in sorted(episodes, key=lambda e: e[f"videos/{key}/from_timestamp"]):
+        number = episode["episode_index"]
+        start, end = episode[f"videos/{key}/from_timestamp"], episode[f"videos/{key}/to_timestamp"]
+        if start >= duration or end > duration + slack:
+            raise LeRobotError(f"{folder.root}: episode {number} spans {start:g} -> {end:g} s, past the end of its "
+                               f"video {video.relative_to(folder.root)} ({duration:g} s); fix its from/to_timestamp "
+                               "in meta/episodes or copy the right video")
+        if previous is not None and start < previous[1] - 1e-6:
+            raise LeRobotError(f"{folder.root}: episode {number} starts at {start:g} s, before episode {previous[0]} "
+                               f"ends ({previous[1]:g} s), in the same video {video.relative_to(folder.root)}; "
+                               "episodes of one video must not overlap")
+        previous = (number, end)
 
 
 def _video_id(episode: dict[str, Any], number: int, taken: set[str]) -> str:
@@ -135,14 +155,21 @@ def exported_boxes(folder: LeRobotFolder) -> dict[int, dict[int, list[dict]]]:
     slots = sorted({n.split(".")[0] for n in names if n.startswith("object") and n.endswith(".visible")})
     if not slots or not all("narrated/object_ids" in e for e in folder.episodes):
         return {}
-    columns = {slot: [names.index(f"{slot}.{n}") for n in BOX_NAMES] for slot in slots}
+    columns = {slot: [names.index(f"{slot}.{n}") for n in BOX_NAMES if f"{slot}.{n}" in names] for slot in slots}
+    if any(len(c) != len(BOX_NAMES) for c in columns.values()):
+        return {}  # an object slot without its whole box: not narrated's export, no boxes read
     episodes = {int(e["episode_index"]): e for e in folder.episodes}
-    table = folder.data_table().select(["episode_index", "frame_index", "observation.state"])
+    table = folder.data_table()
     out: dict[int, dict[int, list[dict]]] = {}
     for episode_index, frame_index, state in zip(table["episode_index"].to_pylist(),
                                                  table["frame_index"].to_pylist(),
                                                  table["observation.state"].to_pylist(), strict=True):
-        episode = episodes[episode_index]
+        episode = episodes.get(episode_index)
+        if episode is None or not isinstance(frame_index, int) or not isinstance(state, list) \
+                or len(state) != len(names):
+            raise LeRobotError(f"{folder.root}/data: a frame (episode_index {episode_index!r}, frame_index "
+                               f"{frame_index!r}) is not one of meta/episodes' episodes or its observation.state is "
+                               f"not {len(names)} numbers; re-export the dataset")
         ids, labels = episode["narrated/object_ids"], episode["narrated/object_labels"]
         frame = []
         for slot, (x1, y1, x2, y2, visible) in ((s, [state[i] for i in columns[s]]) for s in slots):
