@@ -92,12 +92,18 @@ class ChainGoal:
     @property
     def sentence(self) -> str:
         """The instruction of this goal alone ("put the yellow duck inside the red box")."""
-        return f"put the {self.subject} {RELATION_PHRASES[self.relation]} the {self.reference}"
+        return f"put the {_spoken(self.subject)} {RELATION_PHRASES[self.relation]} the {_spoken(self.reference)}"
 
     @property
     def statement(self) -> str:
         """What the reward detector is asked ("the yellow duck is in the red box")."""
         return Goal(self.subject, self.relation, self.reference).sentence()
+
+
+def _spoken(key: str) -> str:
+    """An object's key as said: "orange orange" is "orange"."""
+    colour, name = key.split(" ", 1)
+    return name if colour == name else key
 
 
 @dataclass(frozen=True)
