@@ -22,14 +22,15 @@ class Config:
     """Instruct a trained pick-and-place policy with a sentence."""
 
     sentence: tyro.conf.Positional[str]
-    """The instruction, e.g. "put the lego inside the blue bowl" or "place the duck to the left of the book"."""
+    """The instruction: one goal ("put the lego inside the blue bowl") or several, carried out in order ("put the
+    duck in the red box, then put it to the left of the blue bowl and the can on the book")."""
     policy: str | Path | None = None
     """A policy folder written by `narrated train-policy` (or its store URL); None: the six-relation policy shipped
     in the package."""
     video: Path | None = None
-    """Write an mp4 of the rollout here."""
+    """Write one mp4 of the whole chain here (every try's pick, moves and fall, each step's verdicts)."""
     seed: int = 0
-    """Layout seed (where the reference stands and its yaw); test-range seeds."""
+    """Layout seed (where each object stands, the distractors); test-range seeds."""
     detector: bool = True
     """Ask the reward detector whether each goal was achieved (and every earlier one still holds): the closed
     loop. Without it nothing is retried and only the ground-truth rule's verdict is printed."""
