@@ -37,13 +37,14 @@ def test_a_line_at_start_every_interval_and_at_the_end():
     assert len(_lines(stream)) == 1  # under the interval: silent
     clock.now += 20
     progress.tick()  # 30 s after the start line, nothing advanced since: a line all the same
-    assert _lines(stream)[-1] == f"{PREFIX} videos: 2/10 (20%), 0m30s elapsed, about 2m00s left"
+    # 2 done in 10 s: 8 more take 40 s from then, 20 s from now
+    assert _lines(stream)[-1] == f"{PREFIX} videos: 2/10 (20%), 0m30s elapsed, about 0m20s left"
     clock.now += 29
     progress.update(3)
     assert len(_lines(stream)) == 2
     clock.now += 1
     progress.update(0)
-    assert _lines(stream)[-1] == f"{PREFIX} videos: 5/10 (50%), 1m00s elapsed, about 1m00s left"
+    assert _lines(stream)[-1] == f"{PREFIX} videos: 5/10 (50%), 1m00s elapsed, about 0m58s left"  # 59 s for 5
     clock.now += 5
     progress.close()
     progress.close()  # once only
@@ -92,6 +93,11 @@ def test_fraction_expected_time_and_note():
     clock.now += 30
     progress.set(0.5)
     assert _lines(stream)[-1] == f"{PREFIX} stage 1/7 data: 50%, 1m00s elapsed, about 1m00s left"
+    late, stream = _plain(clock, total=1.0, desc="rewards", unit="%", expected_s=60)
+    clock.now += 90
+    late.tick()  # past its estimate with nothing reported: no made-up "0m00s left"
+    assert _lines(stream)[-1] == (f"{PREFIX} rewards: 0%, 1m30s elapsed, past its estimate of 1m00s, nothing "
+                                  "reported yet")
 
 
 def test_resumed_count_paces_on_this_run_only():

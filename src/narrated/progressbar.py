@@ -77,6 +77,7 @@ class PlainProgress:
         self.closed = False
         self._lock = threading.Lock()
         self._began = self._last = clock()
+        self._moved = 0.0  # seconds from the start to the last change of `n`
         self._emit("started")
         if heartbeat:
             _register(self)
@@ -104,6 +105,8 @@ class PlainProgress:
     def set(self, n: float, note: str | None = None) -> None:
         """Move to step `n` (and replace the line's trailing note); print a line if `interval` has passed."""
         with self._lock:
+            if n != self.n:
+                self._moved = self._clock() - self._began
             self.n = n
             if note is not None:
                 self.note = note
@@ -135,18 +138,22 @@ class PlainProgress:
             parts.append(f"{state} {'in' if state == 'done' else 'after'} {duration(elapsed)}")
         else:
             parts.append(f"{duration(elapsed)} elapsed")
-            if self.total is not None or self.expected_s is not None:
-                parts.append(f"about {duration(self.left(elapsed))} left")
+            left = self.left(elapsed)
+            if left is None and self.expected_s is not None:
+                parts.append(f"past its estimate of {duration(self.expected_s)}, nothing reported yet")
+            elif self.total is not None or self.expected_s is not None:
+                parts.append(f"about {duration(left)} left")
         if self.note:
             parts.append(self.note)
         return f"{PREFIX} " + ", ".join(parts)
 
     def left(self, elapsed: float) -> float | None:
-        """Seconds left at the pace so far; before anything is done, what `expected_s` leaves (None: unknown)."""
+        """Seconds left at the pace until the last step (less the time since it); before anything is done, what
+        `expected_s` leaves (None: unknown, or past `expected_s`)."""
         done = self.n - self._start_n
-        if self.total is None or done <= 0 or elapsed <= 0:
-            return None if self.expected_s is None else max(0.0, self.expected_s - elapsed)
-        return elapsed / done * max(0.0, self.total - self.n)
+        if self.total is None or done <= 0 or self._moved <= 0:
+            return self.expected_s - elapsed if self.expected_s is not None and elapsed < self.expected_s else None
+        return max(0.0, self._moved / done * max(0.0, self.total - self.n) - (elapsed - self._moved))
 
     def _counts(self) -> str:
         if self.unit == "%" and self.total:  # a fraction of the whole (a stage that reports how far it is)

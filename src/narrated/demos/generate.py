@@ -23,7 +23,6 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from rich.console import Console
 from rich.markup import escape
-from tqdm import tqdm
 
 from narrated import __version__
 from narrated.atomic import atomic_path, write_json
@@ -38,6 +37,7 @@ from narrated.demos.perform import (  # noqa: F401  (speak_cues, write_video_rec
 from narrated.demos.video_io import VideoError, verify_video
 from narrated.errors import PathError, flag, mask_secrets
 from narrated.executors import Resources, make_executor
+from narrated.progressbar import bar
 from narrated.seeds import EVAL_SEED_BASE  # noqa: F401  (re-exported)
 from narrated.sim import TabletopScene
 from narrated.sim.camera import Camera
@@ -77,7 +77,7 @@ def generate_dataset(config: Config, progress: bool = True) -> dict[str, Any]:
     todo = [s for s in seeds if not _is_done(root, video_id(s), config.audio)]
     jobs = [(config, root, s) for s in todo]
     with make_executor(config.executor, config.workers, config.ray_address) as executor:
-        for _ in tqdm(executor.map(_worker_job, jobs, Resources(cpus=1)), total=len(jobs), desc="videos",
+        for _ in bar(executor.map(_worker_job, jobs, Resources(cpus=1)), total=len(jobs), desc="videos",
                       disable=not progress):
             pass
     _remove_stale(root)  # what a killed (and retried) attempt left behind
@@ -231,7 +231,7 @@ def _generate_to_store(config: Config, progress: bool) -> dict[str, Any]:
         todo = [s for s in seeds if not set(_video_files(video_id(s), config.audio)) <= files]
         jobs = [(config, config.out, s) for s in todo]
         with make_executor(config.executor, config.workers, config.ray_address) as executor:
-            for _ in tqdm(executor.map(_worker_job, jobs, Resources(cpus=1)), total=len(jobs), desc="videos",
+            for _ in bar(executor.map(_worker_job, jobs, Resources(cpus=1)), total=len(jobs), desc="videos",
                           disable=not progress):
                 pass
         for s in seeds:
