@@ -91,8 +91,12 @@ def test_layout_holds_every_named_object_and_distractors_apart():
 
 def test_a_chain_runs_closed_loop_and_is_deterministic(policy, tmp_path):
     config = Config("put the duck in the red box, then put the lego behind the book", video=tmp_path / "chain.mp4")
-    result = run_chain(config, policy, scorer=Always(True))
+    scorer = Always(True)
+    result = run_chain(config, policy, scorer=scorer)
     assert isinstance(result, ChainResult) and len(result.steps) == 2
+    # after each placement: the goal, then every earlier one
+    assert scorer.asked == ["the yellow duck is in the red box", "the blue lego is behind the purple book",
+                            "the yellow duck is in the red box"]
     assert all(step.attempts == 1 and len(step.actions) == 5 for step in result.steps)
     assert len(result.steps[1].earlier) == 1 and (tmp_path / "chain.mp4").stat().st_size > 0
     again = run_chain(Config(config.sentence), policy, scorer=Always(True))
@@ -114,3 +118,29 @@ def test_a_goal_the_detector_rejects_is_retried_and_reported(policy):
 def test_retries_are_checked():
     with pytest.raises(InstructionError, match="--retries"):
         Config("put the duck in the box", retries=-1)
+
+
+def test_reset_options_lay_out_pick_and_keep_the_scene(policy):
+    from narrated.policy.envs.clutter import Placed
+    from narrated.policy.envs.place import HOLD_HEIGHT, PlaceObjectEnv
+
+    objects = (Placed("red box", "box", "red", (0.0, -0.1)), Placed("purple book", "book", "purple", (0.0, 0.1)),
+               Placed("yellow duck", "duck", "yellow", (-0.11, 0.0)), Placed("blue box", "box", "blue", (0.11, 0.15)))
+    env = PlaceObjectEnv(**policy.env_kwargs())
+    try:
+        options = {"objects": objects, "subject": "yellow duck", "reference": "red box", "relation": "in"}
+        observation, _ = env.reset(seed=1, options=options)
+        duck, blue_box = env.handle("yellow duck"), env.handle("blue box")
+        assert env.scene.held == duck and env.episode.task.reference_color == "red"
+        np.testing.assert_allclose(env.scene.centre(duck), (*REGION_CENTRE, HOLD_HEIGHT), atol=1e-6)
+        np.testing.assert_allclose(env.scene.centre(blue_box)[:2], (0.11, 0.15), atol=2e-3)
+        terminated = False
+        while not terminated:
+            observation, _, terminated, _, _ = env.step(policy.act(observation))
+        where = env.scene.centre(duck)
+        env.reset(seed=2, options={"keep": True, "subject": "yellow duck", "reference": "purple book",
+                                   "relation": "on"})
+        np.testing.assert_allclose(env.scene.centre(blue_box)[:2], (0.11, 0.15), atol=2e-3)  # left as it was
+        assert env.scene.held == duck and not np.allclose(env.scene.centre(duck), where)
+    finally:
+        env.close()
