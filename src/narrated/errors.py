@@ -576,6 +576,10 @@ def output_url(name: str, url: str) -> None:
                             "to a local folder or a persistent store (s3://, gs://, file://)")
 
 
+#: A URL that went through `pathlib.Path`, which folds ``scheme://`` to ``scheme:/`` (an option typed `Path`).
+_COLLAPSED_URL = re.compile(r"^(?P<scheme>[A-Za-z][A-Za-z0-9+.-]*(?:::[A-Za-z][A-Za-z0-9+.-]*)*):/+(?=[^/])")
+
+
 def check_paths(config: Any) -> None:
     """Check the config's path fields named in `PATH_RULES`; raise `PathError` on the first bad one."""
     import dataclasses
@@ -590,6 +594,11 @@ def check_paths(config: Any) -> None:
         rule = PATH_RULES.get(field.name)
         if rule is None or value is None or not isinstance(value, (str, os.PathLike)):
             continue
+        if isinstance(value, Path) and _COLLAPSED_URL.match(str(value)):
+            url = _COLLAPSED_URL.sub(r"\g<scheme>://", str(value), count=1)
+            raise PathError(mask_secrets(f"{flag(field.name)} {url} is a URL, but this command takes a local path "
+                                         f"there (read as a path it names a local folder {str(value).split('/')[0]!r});"
+                                         " give a local folder"))
         if str(value).startswith("file://"):  # a local folder as a URL (narrated.storage)
             value = Path(str(value)[len("file://"):])
         elif "://" in str(value):  # a store URL: the store checks it when the command opens it

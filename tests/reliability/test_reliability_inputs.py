@@ -119,6 +119,13 @@ def test_a_pipe_nobody_writes_is_refused_after_the_wait(tmp_path, monkeypatch):
         transcripts.read_transcript(pipe)
 
 
+def test_an_empty_stream_is_named_empty():
+    from narrated.demos.transcripts import TranscriptError, read_transcript
+
+    with pytest.raises(TranscriptError, match="/dev/null: the transcript is empty"):
+        read_transcript("/dev/null")
+
+
 def test_a_pipe_of_no_known_format_is_one_line(tmp_path):
     from narrated.demos.transcripts import TranscriptError, read_transcript
 
@@ -256,7 +263,8 @@ def test_console_markup_in_a_path_is_printed_as_it_is(cli, tmp_path):
     assert_nothing_half_written(tmp_path)
 
 
-@pytest.mark.parametrize("argv", [("generate", "--out", "ds", "--videos", "1"), ("export", "--data", "x", "--out", "y")])
+@pytest.mark.parametrize("argv", [("generate", "--out", "ds", "--videos", "1"),
+                                  ("export", "--data", "x", "--out", "y")])
 def test_a_deleted_working_folder_is_named_as_such(argv, cli, tmp_path, monkeypatch):
     gone = tmp_path / "gone"
     gone.mkdir()

@@ -56,6 +56,21 @@ def test_an_output_on_a_store_that_keeps_nothing_is_refused(command, url, cli, c
     assert not outcome.changed
 
 
+@pytest.mark.parametrize("argv", [
+    ("export", "--data", "{data}", "--out", "memory://x/lr"),
+    ("ingest", "{video}", "--transcript", "{vtt}", "--out", "s3://bucket/nvd"),
+    ("export", "--data", f"s3://{KEY}:{SECRET.replace('/', '')}@bucket/nvd", "--out", "lr"),
+    ("benchmark-rewards", "--out", "gs://bucket/results"),
+    ("record", "--random", "--out", "file:///tmp/somewhere"),
+], ids=["export-out", "ingest-out", "export-data", "rewards-out", "record-file-url"])
+def test_a_url_given_to_a_local_path_option_is_refused_not_made_a_folder(argv, cli, clip):
+    outcome = cli([a.format(**clip) for a in argv])
+    assert_one_line_error(outcome, argv[0], 2, "is a URL, but this command takes a local path there")
+    assert not outcome.changed  # was: a local folder named "memory:" or "s3:" holding the output
+    _no_secret(outcome)
+    assert SECRET.replace("/", "") not in outcome.err
+
+
 def test_the_python_api_refuses_a_memory_output_too(tmp_path):
     from narrated.errors import PathError
     from narrated.staging import staged

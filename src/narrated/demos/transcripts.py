@@ -112,6 +112,8 @@ def _is_stream(path: Path) -> bool:
 def sniff_format(text: str, source: str = "transcript") -> str:
     """The suffix of the format `text` is written in (``.vtt``, ``.json``, ``.srt``), from its first characters."""
     head = text.lstrip()
+    if not head:
+        raise TranscriptError(f"{source}: the transcript is empty; nothing was written to it")
     if head.startswith("WEBVTT"):
         return ".vtt"
     if head.startswith(("{", "[")):
