@@ -32,8 +32,8 @@ import pyarrow as pa
 from narrated import __version__
 from narrated.atomic import write_json
 from narrated.config.ingest import Config
-from narrated.demos.asr import ASRError, transcribe_scored
-from narrated.demos.asr_goals import judge, object_names
+from narrated.demos.asr import ASRError, transcribe_heard
+from narrated.demos.asr_goals import judge_or_recover, object_names, split_narrations
 from narrated.demos.dataset import NVDDataset
 from narrated.demos.format import Cue, DatasetError, box_struct_type, write_info, write_table, write_vtt
 from narrated.demos.lerobot_ingest import ingest_lerobot
@@ -175,9 +175,10 @@ def probe_video(path: Path) -> VideoInfo:
 def narration_cues(config: Config, video: Path, info: VideoInfo, dropped: list | None = None) -> list[Cue]:
     """The checked (and, with `Config.extend`, stretched) cues of the narration.
 
-    With --asr and `Config.asr_goals`, recognised utterances are corrected against the lexicon and those
-    whose goal is uncertain are removed after stretching (their frames then belong to no demonstration);
-    each is appended to `dropped` as {start, heard, reason}.
+    With --asr and `Config.asr_goals`, two narrations recognised as one utterance are cut in two
+    (`split_narrations`), recognised utterances are corrected against the lexicon, one whose goal is uncertain
+    is read again from its audio (`recover`), and those still uncertain are removed after stretching (their
+    frames then belong to no demonstration); each is appended to `dropped` as {start, heard, reason}.
     """
     if config.transcript is not None:
         cues = read_transcript(config.transcript, duration=info.duration, pause=config.pause)
@@ -188,24 +189,27 @@ def narration_cues(config: Config, video: Path, info: VideoInfo, dropped: list |
         if config.asr_goals and config.objects:  # a long list (the whole catalogue) derails tiny.en's timing
 
             prompt = f"{prompt} Objects: {', '.join(object_names(config.objects))}.".strip()
-        scored = transcribe_scored(video, model=config.model, pause=config.pause, initial_prompt=prompt)
+        heard = transcribe_heard(video, model=config.model, pause=config.pause, initial_prompt=prompt)
+        heard = split_narrations(heard) if config.asr_goals else heard  # two narrations run together: two cues
         # The audio track may run a little past the last frame; speech there narrates nothing visible.
         # A one-word utterance may come back with its end stamped before its start: give it 50 ms.
-        scored = [(Cue(c.start, min(max(c.end, c.start + 0.05), info.duration), c.text), p) for c, p in scored
-                  if c.start < info.duration - 1e-3]
+        scored = [(Cue(c.start, min(max(c.end, c.start + 0.05), info.duration), c.text), [w.probability for w in ws])
+                  for c, ws in heard if c.start < info.duration - 1e-3]
         if not scored:
             raise ASRError(f"{video}: no speech was recognised; check the audio track, or pass --transcript FILE")
         cues = validate_cues([c for c, _ in scored], duration=info.duration, source=f"{video} (speech recognition)")
     cues = extend_cues(cues, info.duration) if config.extend else cues
     if config.asr and config.asr_goals:
-        cues = _keep_certain_goals(config, video, cues, [p for _, p in scored], dropped)
+        cues = _keep_certain_goals(config, video, cues, scored, dropped)
     return cues
 
 
-def _keep_certain_goals(config: Config, video: Path, cues: list[Cue], probabilities: list, dropped) -> list[Cue]:
+def _keep_certain_goals(config: Config, video: Path, cues: list[Cue], scored: list, dropped) -> list[Cue]:
+    """The utterances whose goal is certain, read again (`recover`) before an uncertain one is dropped."""
     kept = []
-    for cue, heard in zip(cues, probabilities, strict=True):
-        verdict = judge(cue.text, heard, config.objects or None, config.min_probability)
+    for cue, (words, heard) in zip(cues, scored, strict=True):
+        verdict = judge_or_recover(video, words, cue.text, heard, config.objects or None, config.min_probability,
+                                   config.model)
         if verdict.goal is not None:
             kept.append(Cue(cue.start, cue.end, verdict.text))
         elif dropped is not None:
