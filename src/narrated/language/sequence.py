@@ -212,8 +212,10 @@ def _read_clause(sentence: str, clause: str, moved: str | None, backend: ParserB
                  several: bool) -> list[SequencedGoal]:
     words = [token for token, _, _ in tokenize_with_offsets(clause)]
     negation = next((w for w in words if w in _NEGATIONS), None)
-    if negation is not None:
-        raise UnsupportedInstructionError(sentence, "negated", clause)
+    if negation is not None:  # named by its own part ("but do not put the ball on the book")
+        parts = re.split(r",|;|\band\b|\bor\b", clause)
+        part = next((p for p in parts if set(_words(p)) & _NEGATIONS), clause).strip()
+        raise UnsupportedInstructionError(sentence, "negated", part)
     try:
         parses = parse_all(clause, backend)
     except NegatedRelationError as error:
@@ -229,6 +231,10 @@ def _read_clause(sentence: str, clause: str, moved: str | None, backend: ParserB
         except ParseError as again:
             raise ClauseError(sentence, clause, again.reason) from again
     return [SequencedGoal(parsed.goal, clause, parsed) for parsed in parses]
+
+
+def _words(text: str) -> list[str]:
+    return [token for token, _, _ in tokenize_with_offsets(text)]
 
 
 def _with_antecedent(clause: str, moved: str | None) -> str | None:
