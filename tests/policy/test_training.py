@@ -151,17 +151,34 @@ def test_instruct_smoke(trained, tmp_path, stand_in_scorer):
 @pytest.mark.parametrize(
     ("sentence", "message"),
     [
-        ("put the zebra inside the red box", "no object called 'zebra'.*subjects for 'in': ball, can"),
+        ("put the zebra inside the red box", "no object called 'zebra'.*subjects for 'in': ball, board, book, can"),
         ("put the cube under the red box", "supported relations are in, on, behind"),
         ("put the cube on the red box", "cannot use 'box' as the reference of 'on'; references for 'on': board, book"),
         ("put the cube inside the duck", "references for 'in': basket, bowl, box"),
-        ("put the book left of the bowl", "cannot use 'book' as the subject"),
+        ("put the blue box left of the book", "cannot use 'box' as the subject"),
+        ("put the book inside the red box", "the book does not fit in the box .*; the book can go inside: tray"),
+        ("put the duck on the cube", "the duck does not stay on the cube .*; the duck can go on top of: book, board"),
         ("put the cube left of the red cube", "both a cube"),
     ],
 )
 def test_instruct_clear_errors(sentence, message):
     with pytest.raises(InstructionError, match=message):
         task_from_sentence(sentence)
+
+
+@pytest.mark.parametrize(
+    ("sentence", "task"),
+    [
+        ("put the jenga block to the right of the book", ("jenga", "right of", "book")),
+        ("the orange goes onto the book", ("orange", "on", "book")),
+        ("put the domino on the book", ("domino", "on", "book")),
+        ("put the book to the left of the bowl", ("book", "left of", "bowl")),
+        ("put the jenga inside the tray", ("jenga", "in", "tray")),
+    ],
+)
+def test_instruct_takes_every_triple_physics_allows(sentence, task):
+    parsed = task_from_sentence(sentence)
+    assert (parsed.subject, parsed.relation, parsed.reference) == task
 
 
 def test_an_in_policy_refuses_other_relations(trained):

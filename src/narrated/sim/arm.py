@@ -23,6 +23,8 @@ REST_POSITION = (-0.3, 0.3, 0.4)
 NATURAL_ARM_POSE = (0.0, 0.5, 0.0, -1.6, 0.0, 1.0, 0.0)
 #: The gripper's unpowered joints nothing resets (its turn on the arm, the two fingertips): they swing as physics steps.
 FREE_GRIPPER_JOINTS = (7, 10, 13)
+#: The links of the two fingertips.
+FINGERTIP_LINKS = (10, 13)
 
 
 class KinematicArm:
@@ -120,6 +122,17 @@ class KinematicArm:
             return
         self._finger_pose = 0.35 if is_open else 0.05
         self._pose_arm()
+
+    def fingertip_gap(self) -> float:
+        """The horizontal gap (m) between the inner faces of the two fingertips' bounding boxes, as posed now."""
+        p, cid = self._p, self.client
+        tips = [p.getAABB(self.robot, link, physicsClientId=cid) for link in FINGERTIP_LINKS]
+        (low_a, high_a), (low_b, high_b) = (tuple(np.asarray(v) for v in tip) for tip in tips)
+        centre_a, centre_b = (low_a + high_a) / 2, (low_b + high_b) / 2
+        axis = int(np.argmax(np.abs(centre_a - centre_b)[:2]))  # the axis the fingers close along
+        if centre_a[axis] > centre_b[axis]:
+            return float(low_a[axis] - high_b[axis])
+        return float(low_b[axis] - high_a[axis])
 
     def grasp(self, handle: int) -> None:
         """Attach an object to the gripper: it follows the fingertips until `release`."""

@@ -5,18 +5,11 @@ Two task families share one arm, one step schedule and one seed convention:
 * ``"in"`` only (`sample_episode`, ``narrated/PlaceObject-v0``, the paper's task): a subject of
   `SUBJECTS` into a container of `CONTAINERS`, the container anywhere in the `REGION_SIZE` region.
 * all six relations (`sample_relation_episode`, ``narrated/PlaceRelation-v0``): a relation drawn from
-  `relations` (weights allowed), then a subject and a reference from `RELATION_ASSETS`:
-
-  =============  ==================================  ======================================================
-  relation       references (seen / unseen)          subjects (seen / unseen)
-  =============  ==================================  ======================================================
-  in             box, bowl / basket                  the ``in`` subjects (they fit the ~5 cm containers)
-  on             book / board (flat tops)            those that come to rest on a flat top when dropped
-  behind, in     any other object or container:      the ``in`` subjects
-  front of,      box, bowl, tray, book, cube, mug,
-  left of,       lego / basket, board, can, domino,
-  right of       teddy, jenga
-  =============  ==================================  ======================================================
+  `relations` (weights allowed), then a reference and a subject of one split (`RELATION_PAIRS`): every
+  (subject, relation, reference) triple of the split's assets that physics allows, as
+  `narrated.sim.affordances` decided by simulation (the gripper can hold the subject; for "in" the
+  reference is a container the subject comes to rest inside, for "on" one whose top keeps it; any two
+  different assets for the directional relations). `refusal` says why a triple is not in the family.
 
   A directional layout is kept only if the goal is reachable (`reachable`): some release points of
   the step schedule satisfy the relation with `REACH_MARGIN` to spare and the goal point is inside
@@ -34,9 +27,11 @@ import numpy as np
 
 from narrated.goals import DIRECTIONAL, RELATIONS
 from narrated.seeds import RELATION_EPISODE_STREAM, TEST_SEED_START, VALIDATION_SEED_START  # noqa: F401  (re-exported)
+from narrated.sim import affordances
+from narrated.sim.assets import catalogue
 
 EPISODE_STEPS = 5
-HOLD_HEIGHT = 0.20
+HOLD_HEIGHT = affordances.RELEASE_HEIGHT
 REGION_CENTRE = (0.0, 0.0)
 REGION_SIZE = (0.15, 0.40)
 #: (forward/backward, left/right) move of each step, metres (see `narrated.policy.envs.place`).
@@ -54,17 +49,47 @@ SUBJECTS = {"seen": ("cube", "ball", "orange", "lego", "mug", "duck"), "unseen":
 CONTAINERS = {"seen": ("box", "bowl"), "unseen": ("basket",)}
 SPLITS = ("seen", "unseen")
 
-DIRECTIONAL_REFERENCES = {
-    "seen": ("box", "bowl", "tray", "book", "cube", "mug", "lego"),
-    "unseen": ("basket", "board", "can", "domino", "teddy", "jenga"),
+
+def relation_pairs(relation: str, split: str) -> tuple[tuple[str, str], ...]:
+    """The (subject, reference) pairs of `split`'s assets whose triple with `relation` physics allows."""
+    names = [spec.name for spec in catalogue(split=split)]
+    return tuple((subject, reference) for reference in names for subject in names
+                 if affordances.verdict(subject, relation, reference).allowed)
+
+
+#: (subject, reference) pairs per relation and split; see the module docstring.
+RELATION_PAIRS: dict[str, dict[str, tuple[tuple[str, str], ...]]] = {
+    relation: {split: relation_pairs(relation, split) for split in SPLITS} for relation in RELATIONS
 }
-#: (references, subjects) per relation and split; see the module docstring.
+#: (references, subjects) of `RELATION_PAIRS` per relation and split: which assets appear in each role.
 RELATION_ASSETS: dict[str, dict[str, tuple[tuple[str, ...], tuple[str, ...]]]] = {
-    "in": {split: (CONTAINERS[split], SUBJECTS[split]) for split in SPLITS},
-    "on": {"seen": (("book",), ("cube", "lego", "mug", "duck")), "unseen": (("board",), ("can", "teddy"))},
-    **{relation: {split: (DIRECTIONAL_REFERENCES[split], SUBJECTS[split]) for split in SPLITS}
-       for relation in DIRECTIONAL},
+    relation: {split: (tuple(dict.fromkeys(r for _, r in pairs)), tuple(dict.fromkeys(s for s, _ in pairs)))
+               for split, pairs in by_split.items()}
+    for relation, by_split in RELATION_PAIRS.items()
 }
+
+
+def roles(relation: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """(references, subjects) of every triple with `relation` that physics allows over the whole catalogue
+    (an instruction may mix the splits: "put the duck in the basket")."""
+    names = [spec.name for spec in catalogue()]
+    allowed = [(s, r) for s in names for r in names if affordances.verdict(s, relation, r).allowed]
+    return tuple(dict.fromkeys(r for _, r in allowed)), tuple(dict.fromkeys(s for s, _ in allowed))
+
+
+def refusal(subject: str, relation: str, reference: str) -> str | None:
+    """Why the family lacks a triple of catalogue assets and what it has instead (None: it has the triple, in
+    a split or across them)."""
+    verdict = affordances.verdict(subject, relation, reference)
+    if verdict.allowed:
+        return None
+    names = [spec.name for spec in catalogue()]
+    phrase = RELATION_PHRASES[relation]
+    if not affordances.holdable(subject).allowed:
+        options = [name for name in names if affordances.verdict(name, relation, reference).allowed]
+        return f"{verdict.reason}; what the robot can put {phrase} the {reference}: {', '.join(options) or 'nothing'}"
+    options = [name for name in names if affordances.verdict(subject, relation, name).allowed]
+    return f"{verdict.reason}; the {subject} can go {phrase}: {', '.join(options) or 'nothing'}"
 
 
 def weights_problem(weights, count: int = len(RELATIONS)) -> str | None:
@@ -204,9 +229,9 @@ def sample_task(rng: np.random.Generator, split: str, relations: tuple[str, ...]
 
     probabilities = None if weights is None else np.asarray(weights, float) / np.sum(weights)
     relation = str(relations[int(rng.choice(len(relations), p=probabilities))])
-    references, subjects = RELATION_ASSETS[relation][split]
-    reference = str(rng.choice(references))
-    subject = str(rng.choice([s for s in subjects if s != reference]))
+    pairs = RELATION_PAIRS[relation][split]
+    reference = str(rng.choice(sorted({r for _, r in pairs})))
+    subject = str(rng.choice([s for s, r in pairs if r == reference]))
     return Task(subject, reference, str(rng.choice(sorted(COLORS))), relation=relation)
 
 
@@ -263,9 +288,17 @@ def reachable(task: Task, reference_xy, points: np.ndarray | None = None) -> boo
     offsets = points - np.asarray(reference_xy)
     along, side = offsets @ axis, np.abs(offsets @ across)
     ok = (along > MARGIN + REACH_MARGIN + DIRECTIONAL_MIN / 2) & (along * AXIS_RATIO > side + REACH_MARGIN)
-    goal = directional_goal_xy(task.relation, reference_xy, 0.06, 0.03)  # the farthest goal (largest objects)
+    goal = directional_goal_xy(task.relation, reference_xy, *_largest_halves(task))  # the farthest goal
     near_goal = np.linalg.norm(points - goal, axis=1).min() < 0.02
     return bool(ok.sum() >= 8 and near_goal and _in_detector_view(goal))
+
+
+def _largest_halves(task: Task) -> tuple[float, float]:
+    """Half the largest horizontal side of the reference and of the subject, at least 6 and 3 cm."""
+    from narrated.sim.assets import asset
+
+    reference, subject = (max(affordances.footprint(asset(name))) / 2 for name in (task.reference, task.subject))
+    return max(0.06, reference), max(0.03, subject)
 
 
 def _in_detector_view(xy, margin: int = 4) -> bool:
