@@ -144,3 +144,11 @@ def test_reset_options_lay_out_pick_and_keep_the_scene(policy):
         assert env.scene.held == duck and not np.allclose(env.scene.centre(duck), where)
     finally:
         env.close()
+
+
+def test_without_the_detector_only_the_rule_is_reported(policy):
+    result = run_chain(Config("put the duck in the red box, then put the lego behind the book", detector=False),
+                       policy)
+    assert all(step.attempts == 1 for step in result.steps)  # no judge, no retry
+    lines = report_lines(result)
+    assert "by the reward detector" not in lines[-1] and not any("broke" in line for line in lines)

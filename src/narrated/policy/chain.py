@@ -52,6 +52,8 @@ BESIDE_Y = (-0.19, 0.19)
 CLEARANCE = 0.025
 #: Layouts drawn before a sentence's scene is given up, and spots tried for each object of one.
 LAYOUT_TRIES, SPOT_TRIES = 200, 40
+#: The detector's verdict when it is not asked (``--no-detector``).
+NOT_ASKED = "not asked (--no-detector)"
 #: Words a user may mean as a colour that the catalogue has no paint for.
 OTHER_COLOURS = frozenset("pink brown grey gray silver gold golden cyan magenta beige violet turquoise navy "
                           "maroon teal lime olive crimson scarlet".split())
@@ -458,7 +460,7 @@ def _verdict(env: PlaceObjectEnv, goal: ChainGoal, scorer) -> Verdict:
     scene = env.scene
     rule = goal.relation in scene.relations(env.handle(goal.subject), env.handle(goal.reference))
     if scorer is None:
-        return Verdict("off", rule)
+        return Verdict(NOT_ASKED, rule)
     try:
         return Verdict(bool(scorer.reward(scene.render(segmentation=True), goal.statement)), rule)
     except ValueError as error:  # the detector did not find an object (hidden, fallen off the view)
@@ -488,15 +490,19 @@ def report_lines(result: ChainResult) -> list[str]:
         lines.append(f"  reward detector says: {_say(step.verdict.detector)}; "
                      f"success (ground-truth rule): {step.verdict.rule}")
         if step.earlier:
-            held = sum(v.detector is True for v in step.earlier), sum(v.rule for v in step.earlier)
-            lines.append(f"  earlier goals still holding: {held[0]}/{len(step.earlier)} by the reward detector, "
-                         f"{held[1]}/{len(step.earlier)} by the rule")
+            count = len(step.earlier)
+            by_detector = (f"{sum(v.detector is True for v in step.earlier)}/{count} by the reward detector, "
+                           if step.verdict.detector != NOT_ASKED else "")
+            lines.append(f"  earlier goals still holding: {by_detector}{sum(v.rule for v in step.earlier)}/{count} "
+                         "by the rule")
         for earlier, verdict in zip(result.steps, step.earlier, strict=False):
-            if verdict.detector is not True or not verdict.rule:
+            if verdict.detector not in (True, NOT_ASKED) or not verdict.rule:
                 lines.append(f"  broke an earlier goal? {earlier.goal.sentence} (reward detector: "
                              f"{_say(verdict.detector)}; rule: {verdict.rule})")
-    lines.append(f"completed: {result.completed('detector')}/{len(result.steps)} goals in a row by the reward "
-                 f"detector, {result.completed('rule')}/{len(result.steps)} by the ground-truth rule")
+    total = len(result.steps)
+    asked = any(step.verdict.detector != NOT_ASKED for step in result.steps)
+    by_detector = f"{result.completed('detector')}/{total} goals in a row by the reward detector, " if asked else ""
+    lines.append(f"completed: {by_detector}{result.completed('rule')}/{total} by the ground-truth rule")
     return lines
 
 
