@@ -312,6 +312,29 @@ def masked_record(value: Any) -> Any:
     return mask_secrets(value) if isinstance(value, str) else value
 
 
+_LAYER = (1, 4096)
+
+#: (least, most) of each size a checkpoint's config.json may give: read before torch builds the network, so a
+#: damaged or hand-edited config (``"hidden": 1e9``, ``-3``, ``"64"``) is refused instead of asking torch for
+#: terabytes or a negative tensor. As the CLI's --embed-dim / --hidden bound (`COUNT_LIMITS`).
+CHECKPOINT_SIZES: dict[str, tuple[int, int]] = {
+    "vocab_size": (2, 10_000_000), "embed_dim": _LAYER, "hidden": _LAYER, "scorer_hidden": _LAYER,
+    "threshold_hidden": _LAYER, "progress_hidden": _LAYER, "word_vectors": (0, 4096), "goal_features": (0, 4096),
+}
+
+
+def size_problem(sizes: Any) -> str | None:
+    """What is wrong with the sizes a checkpoint's config records (a mapping; the names of `CHECKPOINT_SIZES`
+    it holds are checked), said for an error line; None if they are sane."""
+    if not isinstance(sizes, Mapping):
+        return f"the model's sizes are a {type(sizes).__name__}, not an object"
+    for name, (least, most) in CHECKPOINT_SIZES.items():
+        value = sizes.get(name, least)
+        if isinstance(value, bool) or not isinstance(value, int) or not least <= value <= most:
+            return f"{name} is {value!r}, not an integer in [{least}, {most}]"
+    return None
+
+
 def holds_policy_checkpoint(path: str | os.PathLike) -> bool:
     """Whether folder `path` holds a policy checkpoint (`narrated train-policy`: its config.json names an
     ``obs_mode``), read without loading it: reward-checkpoint options refuse one before any work."""

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from narrated.config.choices import GoalEncoding, ObsMode, Task
-from narrated.errors import NarratedError, non_finite_tensor
+from narrated.errors import NarratedError, non_finite_tensor, size_problem
 
 #: 2: the object observation grew from 16 to 20 features (table-plane offsets); version-1 object policies do not load.
 #: 3: the container's offset is read from its footprint (`container_footprint_centre`), not a fixed plane.
@@ -141,7 +141,11 @@ def load_policy(directory: str | Path) -> Policy:
     if goal_encoding not in ("onehot", "embedding") or (task != "in" and version < 5):
         raise PolicyCheckpointError(f"{directory} describes an impossible policy (task {task!r}, goal encoding "
                                     f"{goal_encoding!r}, format {version}); retrain with `narrated train-policy`")
-    goal_features = 0 if task == "in" else int(meta.get("goal_features", len(RELATIONS)))
+    goal_features = 0 if task == "in" else meta.get("goal_features", len(RELATIONS))
+    problem = size_problem({"goal_features": goal_features})  # before torch builds a network of that width
+    if problem:
+        raise PolicyCheckpointError(f"{directory / 'config.json'}: {problem}; the file is damaged or was edited: "
+                                    "retrain with `narrated train-policy`")
     space = observation_space(obs_mode, goal_features)
     if obs_mode == "rgb":  # SB3 trains on channel-first images
         image = space["rgb"]

@@ -32,6 +32,7 @@ from rich.console import Console
 
 from narrated.atomic import atomic_path, write_json
 from narrated.cachekeys import code_digest, settings_digest
+from narrated.caches import read_cached
 from narrated.config.benchmark_reward_quality import VALIDATION_SEED_SHIFT, Config
 from narrated.goals import RELATIONS
 from narrated.policy.ranking import Rollout, collect_rollouts, rank_rollouts
@@ -89,27 +90,25 @@ def held_out(config: Config, split: str) -> HeldOut:
     """The held-out sets of `split` (read from ``--cache``, or built and written there)."""
     Path(config.cache).mkdir(parents=True, exist_ok=True)
     near_seed, rollout_seed = _seeds(config)
-    path = _cache_file(config, "demos", split, config.videos, "json")
-    if path.is_file():
-        tracks = tracks_from_json(json.loads(path.read_text(encoding="utf-8")))
-    else:
-        tracks = held_out_tracks(config.videos, config.seed, split, config.validation, progress_bar=config.progress)
-        write_json(path, tracks_to_json(tracks))
-    path = _cache_file(config, "near_miss", split, config.per_relation, "npz")
-    if path.is_file():
-        near = _load_near_miss(path, split, near_seed)
-    else:
-        near = build_near_miss(config.per_relation, near_seed, split, progress=config.progress)
-        _save_near_miss(path, near)
+    # Each set is read back checked (narrated.caches.read_cached): a damaged file is built again with a note.
+    tracks = read_cached(
+        _cache_file(config, "demos", split, config.videos, "json"),
+        lambda path: tracks_from_json(json.loads(path.read_text(encoding="utf-8"))),
+        lambda: held_out_tracks(config.videos, config.seed, split, config.validation, progress_bar=config.progress),
+        lambda path, built: write_json(path, tracks_to_json(built)))
+    near = read_cached(
+        _cache_file(config, "near_miss", split, config.per_relation, "npz"),
+        lambda path: _load_near_miss(path, split, near_seed),
+        lambda: build_near_miss(config.per_relation, near_seed, split, progress=config.progress), _save_near_miss)
     rollouts: list[Rollout] = []
-    if config.rollouts > 0:
-        path = _cache_file(config, "rollouts", split, config.rollouts, "json")
-        if path.is_file() and config.policy is None:
-            rollouts = [_rollout_from_json(r) for r in json.loads(path.read_text(encoding="utf-8"))]
-        else:
-            rollouts = collect_rollouts(config.rollouts, rollout_seed, split, policy=config.policy)
-            if config.policy is None:  # another policy's rollouts are not cached under the shipped one's name
-                write_json(path, [asdict(r) for r in rollouts])
+    if config.rollouts > 0 and config.policy is not None:  # another policy's rollouts are not cached
+        rollouts = collect_rollouts(config.rollouts, rollout_seed, split, policy=config.policy)
+    elif config.rollouts > 0:
+        rollouts = read_cached(
+            _cache_file(config, "rollouts", split, config.rollouts, "json"),
+            lambda path: [_rollout_from_json(r) for r in json.loads(path.read_text(encoding="utf-8"))],
+            lambda: collect_rollouts(config.rollouts, rollout_seed, split, policy=None),
+            lambda path, built: write_json(path, [asdict(r) for r in built]))
     return HeldOut(split, tracks, near, rollouts)
 
 

@@ -12,6 +12,7 @@ not.
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import time
@@ -137,10 +138,9 @@ def run_pipeline(
             raise ValueError(f"stage {stage.name} depends on {missing}, which do not run before it")
         key = stage_key(stage, {d: done[d].key for d in stage.depends}, version)
         folder = root / stage.name
-        record = _read_record(folder / "stage.json")
-        if record is not None and record.get("key") == key and stage.name not in force:
-            results = _typed(stage, _relocate(record["results"], {PLACEHOLDER: anchors[0]}))
-            done[stage.name] = StageResult(stage.name, key, record["wall_s"], results, True, folder)
+        cached = None if stage.name in force else finished_stage(stage, key, folder, anchors[0])
+        if cached is not None:
+            done[stage.name] = cached
             remaining[stage.name] = 0.0
             report(stage.name, 1.0)
             continue
@@ -207,8 +207,55 @@ def _relocate(value: Any, prefixes: dict[str, str]) -> Any:
     return value
 
 
-def _read_record(path: Path) -> dict[str, Any] | None:
-    try:
-        return json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError):
+def finished_stage(stage: Stage, key: str, folder: Path, anchor: str) -> StageResult | None:
+    """The cached result of `stage` when ``folder/stage.json`` records it finished with `key`; None: run it.
+
+    What is read back is checked before it is used: a record that does not parse as a JSON object, lacks its
+    key, a finite wall time or its results, whose results do not rebuild as the stage's `Stage.result_type`, or
+    that names a file of the output folder (``$OUT/...``) that is gone, is damaged: a note says which and why,
+    and the stage runs again (never a traceback, never taken as finished). A record of another key (other
+    settings or code) is out of date, not damaged: the stage runs again without a note.
+    """
+    path = folder / "stage.json"
+    if not path.exists():
         return None
+    try:
+        record = json.loads(path.read_text(encoding="utf-8"))
+        problem = _record_problem(record)
+        if problem is None and record["key"] != key:
+            return None
+        results = None if problem else _typed(stage, _relocate(record["results"], {PLACEHOLDER: anchor}))
+    except (OSError, ValueError) as error:  # unreadable, not UTF-8, not JSON
+        problem = f"cannot be read ({type(error).__name__}: {error})"
+    except TypeError as error:  # results that are not the stage's result type's fields
+        problem = f"its results are not those of the stage ({error})"
+    if problem is None:
+        problem = _missing_file(record["results"], anchor)
+    if problem is not None:
+        print(f"note: {path} is damaged: {' '.join(problem.split())}; running stage {stage.name} again", flush=True)
+        return None
+    return StageResult(stage.name, key, float(record["wall_s"]), results, True, folder)
+
+
+def _record_problem(record: Any) -> str | None:
+    """What makes a parsed ``stage.json`` unusable, or None."""
+    if not isinstance(record, dict):
+        return f"it holds a JSON {type(record).__name__}, not an object"
+    missing = [name for name in ("key", "wall_s", "results") if name not in record]
+    if missing:
+        return f"it has no {', '.join(missing)}"
+    wall = record["wall_s"]
+    if not isinstance(record["key"], str) or isinstance(wall, bool) or not isinstance(wall, int | float) \
+            or not math.isfinite(wall) or wall < 0:
+        return f"its key or wall time is not what a finished stage writes ({record['key']!r}, {wall!r})"
+    return None
+
+
+def _missing_file(results: Any, anchor: str) -> str | None:
+    """The first path in stored results that names a file of the output folder which is gone, said as a problem."""
+    if isinstance(results, str):
+        if results.startswith(PLACEHOLDER + os.sep) and not Path(anchor + results[len(PLACEHOLDER):]).exists():
+            return f"it names {results}, which is gone"
+        return None
+    values = results.values() if isinstance(results, dict) else results if isinstance(results, list) else ()
+    return next((problem for value in values if (problem := _missing_file(value, anchor)) is not None), None)

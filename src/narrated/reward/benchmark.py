@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from narrated.cachekeys import Entry, code_digest, settings_digest
+from narrated.caches import note_redone, read_cached
 from narrated.config.benchmark_rewards import Config
 from narrated.demos.format import FORMAT_VERSION
 from narrated.demos.generate import Config as GenerateConfig
@@ -57,12 +58,8 @@ def image_file(cache: Path, stem: str) -> Path:
 
 
 def cached_examples(path: Path, build):
-    """The `BoxExamples` saved at `path`, or ``build()``'s, saved there first."""
-    if path.is_file():
-        return BoxExamples.load(path)
-    examples = build()
-    examples.save(path)
-    return examples
+    """The `BoxExamples` saved at `path`, or ``build()``'s, saved there first (also in place of a damaged file)."""
+    return read_cached(path, BoxExamples.load, build, lambda target, examples: examples.save(target))
 
 
 def demonstration_dataset(cache: Path, videos: int, seed: int, progress: bool) -> Path:
@@ -70,8 +67,8 @@ def demonstration_dataset(cache: Path, videos: int, seed: int, progress: bool) -
     config = GenerateConfig(out=Path("."), videos=videos, seed=reward_benchmark_video_seed(seed))
     tag = cache_tag({"generate": config, "format": FORMAT_VERSION}, DATASET_BUILDERS)
     out = Path(cache) / f"nvd_seen_{videos}v_seed{seed}_{tag}"
-    if not (out / "frames.parquet").is_file():
-        generate_dataset(replace(config, out=out), progress=progress)
+    # Also when it is there: generate checks what it would skip and makes a damaged video again.
+    note_redone(out, generate_dataset(replace(config, out=out), progress=progress))
     return out
 
 

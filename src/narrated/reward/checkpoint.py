@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from narrated.atomic import write_json
-from narrated.errors import NarratedError, non_finite_tensor
+from narrated.errors import NarratedError, non_finite_tensor, size_problem
 
 #: Written by this narrated: 2 = the model may have a progress head (``model.progress``).
 CHECKPOINT_FORMAT = 2
@@ -153,6 +153,10 @@ def load_checkpoint(folder: str | Path):
 
     folder = fetch(folder, what="checkpoint")  # a store URL: its local copy
     config = read_config(folder)
+    problem = size_problem(config.get("model", {}))  # before torch builds anything of these sizes
+    if problem:
+        raise CheckpointError(f"{folder / 'config.json'}: {problem}; the file is damaged or was edited: re-train "
+                              "or re-copy the checkpoint")
     for name in FILES:
         path = folder / name
         if not path.is_file():

@@ -163,14 +163,15 @@ def draw_score_over_time(detectors: dict, dataset: Path, out: Path, segments: in
 
 def test_video(cache: Path) -> Path:
     """One generated video from the evaluation seeds (cached)."""
+    from narrated.caches import note_redone
     from narrated.demos.generate import Config as GenerateConfig
     from narrated.demos.generate import generate_dataset
     from narrated.seeds import EVAL_SEED_BASE
 
     out = Path(cache) / "nvd_test_video"
-    if not (out / "frames.parquet").is_file():
-        generate_dataset(GenerateConfig(out=out, videos=1, seed=EVAL_SEED_BASE, min_demos=8, max_demos=8),
-                         progress=False)
+    # Also when it is there: generate checks what it would skip and makes a damaged video again.
+    note_redone(out, generate_dataset(GenerateConfig(out=out, videos=1, seed=EVAL_SEED_BASE, min_demos=8,
+                                                     max_demos=8), progress=False))
     return out
 
 

@@ -22,6 +22,7 @@ from torch.nn import functional as F  # noqa: N812
 
 from narrated.reward.features import spatial_features
 from narrated.reward.scenes import BoxExamples
+from narrated.threads import close_quietly
 
 
 @dataclass
@@ -134,29 +135,33 @@ def train(
     if resume_from is not None and (Path(resume_from) / "trainer.json").is_file():
         start, history, rng = load_trainer_state(Path(resume_from), optimizer)
     writer = _writer(run_dir, settings)
-    model.train()
-    for epoch in tqdm(range(start, settings.epochs), desc="epochs", disable=not progress, initial=start,
-                      total=settings.epochs):
-        pairs = sample_pairs(rng)
-        order = rng.permutation(len(pairs))
-        totals: dict[str, float] = {}
-        began = time.perf_counter()
-        for first in range(0, len(order), settings.batch_size):
-            loss, metrics = pair_loss(model, vocab, pairs, order[first : first + settings.batch_size], settings.margin,
-                                      settings.score_bce)
-            optimizer.zero_grad()
-            loss.backward()
-            optimizer.step()
-            for key, value in metrics.items():
-                totals[key] = totals.get(key, 0.0) + value
-        steps = max(1, -(-len(order) // settings.batch_size))
-        metrics = {key: value / steps for key, value in totals.items()} | {"seconds": time.perf_counter() - began}
-        history.append(metrics)
-        if writer is not None:
-            for key, value in metrics.items():
-                writer.add_scalar(f"train/{key}", value, epoch + 1)
-        if on_epoch is not None:
-            on_epoch(epoch + 1, {"optimizer": optimizer, "history": history, "rng": rng})
+    try:
+        model.train()
+        for epoch in tqdm(range(start, settings.epochs), desc="epochs", disable=not progress, initial=start,
+                          total=settings.epochs):
+            pairs = sample_pairs(rng)
+            order = rng.permutation(len(pairs))
+            totals: dict[str, float] = {}
+            began = time.perf_counter()
+            for first in range(0, len(order), settings.batch_size):
+                batch = order[first : first + settings.batch_size]
+                loss, metrics = pair_loss(model, vocab, pairs, batch, settings.margin, settings.score_bce)
+                optimizer.zero_grad()
+                loss.backward()
+                optimizer.step()
+                for key, value in metrics.items():
+                    totals[key] = totals.get(key, 0.0) + value
+            steps = max(1, -(-len(order) // settings.batch_size))
+            metrics = {key: value / steps for key, value in totals.items()} | {"seconds": time.perf_counter() - began}
+            history.append(metrics)
+            if writer is not None:
+                for key, value in metrics.items():
+                    writer.add_scalar(f"train/{key}", value, epoch + 1)
+            if on_epoch is not None:
+                on_epoch(epoch + 1, {"optimizer": optimizer, "history": history, "rng": rng})
+    except BaseException:  # its thread is stopped, not left writing; a second disk-full error gives way
+        close_quietly(writer)
+        raise
     if writer is not None:
         writer.close()
     model.eval()
