@@ -111,6 +111,7 @@ def main(argv: list[str] | None = None) -> None:
     argv = [a for a in argv if a != "--debug"]
     command = argv[0] if argv and argv[0] in COMMANDS else None
     forget_secrets()  # this run's storage options and URLs note their own (narrated.errors.mask_secrets)
+    _print_names_as_given()
     try:
         with stop_on_signals(), thread_errors() as background:
             _refuse_empty_paths(argv)
@@ -393,6 +394,14 @@ def _fail(command: str | None, message: str, code: int, debug: bool) -> None:
         _print_traceback()
     print(mask_secrets(_line(command, message)), file=sys.stderr)
     raise SystemExit(code) from None
+
+
+def _print_names_as_given() -> None:
+    """Print a path that is not UTF-8 (its bytes reach Python as surrogates, ``d\udcff``) as the bytes it was given,
+    instead of failing with UnicodeEncodeError in a summary or an error line."""
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(AttributeError, ValueError, io.UnsupportedOperation):
+            stream.reconfigure(errors="surrogateescape")
 
 
 def _print_traceback() -> None:

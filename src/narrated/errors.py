@@ -307,8 +307,8 @@ def masked_record(value: Any) -> Any:
     if isinstance(value, Mapping):
         return {key: MASK if isinstance(item, str) and item and is_secret_name(str(key)) else masked_record(item)
                 for key, item in value.items()}
-    if isinstance(value, list | tuple):
-        return type(value)(masked_record(item) for item in value)
+    if isinstance(value, list | tuple):  # a list either way in JSON (a NamedTuple cannot be rebuilt from items)
+        return [masked_record(item) for item in value]
     return mask_secrets(value) if isinstance(value, str) else value
 
 
@@ -599,6 +599,17 @@ def output_url(name: str, url: str) -> None:
                             "to a local folder or a persistent store (s3://, gs://, file://)")
 
 
+def _utf8_path(name: str, path: str | os.PathLike) -> None:
+    """Raise `PathError` if `path` is not UTF-8 (its bytes reached Python as surrogates): pyarrow and ffmpeg take
+    UTF-8 paths only, so the run would fail at its first table, after the work before it."""
+    try:
+        os.fspath(path).encode("utf-8")
+    except UnicodeEncodeError as error:
+        byte = os.fsencode(os.fspath(path))[error.start:error.start + 1]
+        raise PathError(f"{flag(name)} {os.fspath(path)!a} is not UTF-8 (byte 0x{byte.hex()} at {error.start}); "
+                        "pyarrow and ffmpeg need UTF-8 paths: rename the folder or choose another") from None
+
+
 #: A URL that went through `pathlib.Path`, which folds ``scheme://`` to ``scheme:/`` (an option typed `Path`).
 _COLLAPSED_URL = re.compile(r"^(?P<scheme>[A-Za-z][A-Za-z0-9+.-]*(?:::[A-Za-z][A-Za-z0-9+.-]*)*):/+(?=[^/])")
 
@@ -617,6 +628,7 @@ def check_paths(config: Any) -> None:
         rule = PATH_RULES.get(field.name)
         if rule is None or value is None or not isinstance(value, (str, os.PathLike)):
             continue
+        _utf8_path(field.name, value)
         if isinstance(value, Path) and _COLLAPSED_URL.match(str(value)):
             url = _COLLAPSED_URL.sub(r"\g<scheme>://", str(value), count=1)
             raise PathError(mask_secrets(f"{flag(field.name)} {url} is a URL, but this command takes a local path "

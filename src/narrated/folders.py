@@ -39,7 +39,7 @@ def lock_file(folder: str | os.PathLike) -> Path:
     every spelling of the path (relative, through a symbolic link). Per user and per machine: runs of two
     users, or on two hosts sharing a disk, do not see each other's locks.
     """
-    key = hashlib.sha256(str(Path(folder).resolve()).encode()).hexdigest()[:24]
+    key = hashlib.sha256(os.fsencode(Path(folder).resolve())).hexdigest()[:24]  # fsencode: any bytes a name holds
     runtime = Path(os.environ.get("XDG_RUNTIME_DIR") or tempfile.gettempdir())
     return runtime / f"narrated-{os.getuid()}" / "locks" / f"{key}.lock"
 
@@ -124,11 +124,11 @@ def hidden_name(name: str, label: str, room: int = 0) -> str:
     of the whole name added) so that it and `room` more bytes (a random suffix) fit in `NAME_MAX`: any name the
     user may give an output (up to 255 bytes) gets a staging folder beside it."""
     prefix = f".{name}.{label}-"
-    if len(prefix.encode()) + room <= NAME_MAX:
+    if len(os.fsencode(prefix)) + room <= NAME_MAX:  # bytes on disk; a name need not be UTF-8
         return prefix
-    digest = hashlib.sha256(name.encode()).hexdigest()[:12]
+    digest = hashlib.sha256(os.fsencode(name)).hexdigest()[:12]
     keep = NAME_MAX - room - len(f"..~{digest}.{label}-".encode())
-    head = name.encode()[:max(keep, 0)].decode(errors="ignore")
+    head = os.fsencode(name)[:max(keep, 0)].decode(errors="ignore")
     return f".{head}~{digest}.{label}-"
 
 

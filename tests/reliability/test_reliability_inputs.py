@@ -272,3 +272,12 @@ def test_a_deleted_working_folder_is_named_as_such(argv, cli, tmp_path, monkeypa
     gone.rmdir()
     outcome = cli(list(argv))
     assert_one_line_error(outcome, argv[0], 2, "the working folder no longer exists")
+
+
+@pytest.mark.parametrize("argv", [("ingest", "{video}", "--transcript", "{vtt}", "--out", "d\udcff"),
+                                  ("generate", "--out", "ds\udce9t\udce9", "--videos", "1"),
+                                  ("export", "--data", "in\udcff", "--out", "lr")])
+def test_a_path_that_is_not_utf8_is_one_line(argv, cli, clip):
+    outcome = cli([a.format(**clip) for a in argv])  # bytes 0xff / 0xe9 reach Python as surrogates
+    assert_one_line_error(outcome, argv[0], 2, "is not UTF-8 (byte 0x")
+    assert not outcome.changed
