@@ -40,6 +40,7 @@ from narrated.policy.envs.tasks import (
     refusal,
     roles,
 )
+from narrated.policy.video import annotate, record_rollout, write_video
 from narrated.seeds import TEST_SEED_START
 from narrated.sim.assets import COLORS, AssetSpec, catalogue, lookup
 
@@ -397,8 +398,7 @@ def run_chain(config: Config, policy, scorer=None) -> ChainResult:
         policy: the placement policy.
         scorer: the reward detector (`RewardDetector.load()` if None and ``config.detector``).
     """
-    from narrated.policy.rewards import load_detector
-    from narrated.policy.video import record_rollout
+    from narrated.policy.rewards import load_detector  # torch, only when a chain runs
 
     goals = plan(config.sentence, policy.relations)  # every refusal before anything moves
     seed = TEST_SEED_START + config.seed
@@ -468,8 +468,6 @@ def _verdict(env: PlaceObjectEnv, goal: ChainGoal, scorer) -> Verdict:
 
 
 def _save_video(result: ChainResult, clips, path) -> None:
-    from narrated.policy.video import annotate, write_video
-
     frames = []
     total = len(result.steps)
     for rollout, goal, index, attempt, verdict in clips:
