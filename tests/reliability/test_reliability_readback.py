@@ -443,3 +443,16 @@ def test_the_shipped_checkpoints_have_sane_sizes():
 
     load_checkpoint(DEFAULT_CHECKPOINT)
     load_policy(DEFAULT_POLICY)
+
+
+@pytest.mark.parametrize("damage", [b'{"reward": "ora', b"[1, 2]", b"\xff\xfe"], ids=["cut", "list", "binary"])
+def test_a_resume_whose_run_record_is_damaged_is_refused(damage, finished_run, tmp_path):
+    import shutil
+
+    from narrated.errors import ConfigError
+    from narrated.policy.train import train
+
+    shutil.copytree(finished_run, tmp_path / "pol")
+    (tmp_path / "pol" / "r" / "run.json").write_bytes(damage)
+    with pytest.raises(ConfigError, match=r"run.json is damaged, so the settings that made .* are unknown; delete"):
+        train(_tiny_run(tmp_path, timesteps=30))

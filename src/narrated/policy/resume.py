@@ -61,19 +61,24 @@ def check_resumable(config: Config, out: Path, resumes: bool) -> None:
 
 
 def _records(out: Path, resumes: bool) -> list[tuple[str, dict[str, Any]]]:
-    """(where, settings) of what made `out`: its run record (when resuming) and its finished policy's config;
-    a record that does not read is left out (a finished policy's own loader judges its config.json)."""
+    """(where, settings) of what made `out`: its run record (when resuming) and its finished policy's config.
+    A damaged run record is refused; a finished policy's config.json that does not read is left to its loader."""
     found = []
     candidates = [(out / RECORD, None)] if resumes else []
     candidates.append((out / "config.json", "config"))
     for path, key in candidates:
+        if not path.is_file():
+            continue
         try:
             record = json.loads(path.read_text(encoding="utf-8"))
         except (OSError, ValueError):
-            continue
+            record = None
         record = record.get(key) if key and isinstance(record, dict) else record
         if isinstance(record, dict):
             found.append((path.name, record))
+        elif key is None:  # the run's own record, damaged: what made the checkpoint cannot be known
+            raise ConfigError(f"{path} is damaged, so the settings that made {out}'s resume checkpoint are unknown; "
+                              f"delete {out} to train from the start, or train under another --name")
     return found
 
 
