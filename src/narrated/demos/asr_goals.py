@@ -196,7 +196,7 @@ _COLOURS = ("white", "black", "red", "green", "blue", "yellow", "orange", "purpl
 #: which it must beat a reading with another goal (chosen on seeds 1-2 of benchmarks/asr_accuracy.py, not
 #: on the reported seed 0; see docs/language.md).
 MIN_RECOVERY_LOGPROB = -0.45
-RECOVERY_MARGIN = 0.1
+RECOVERY_MARGIN = 0.2
 
 
 def _catalogue_goal(goal) -> tuple:
