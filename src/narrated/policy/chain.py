@@ -158,12 +158,6 @@ class ChainResult:
 # --------------------------------------------------------------------------------------- planning
 
 
-def supported(relation: str) -> tuple[set[str], set[str]]:
-    """(references, subjects) the task family has for a relation, over the whole catalogue (`tasks.roles`)."""
-    references, subjects = roles(relation)
-    return set(references), set(subjects)
-
-
 def ground(phrase: str) -> Mention:
     """The catalogue asset and colour a noun phrase names; `InstructionError` naming a word it cannot honour."""
     spec = lookup(phrase)
@@ -255,7 +249,7 @@ def _check(step: SequencedGoal, subject: Mention, reference: Mention, keys: dict
     if relation not in relations:
         raise InstructionError(f"this policy carries out {', '.join(repr(r) for r in relations)}; {step.clause!r} asks "
                                f"for {relation!r}: use the default six-relation policy (no --policy)")
-    references, subjects = supported(relation)
+    references, subjects = roles(relation)
     for mention, allowed, role in ((subject, subjects, "subject"), (reference, references, "reference")):
         if mention.spec.name not in allowed:
             raise InstructionError(f"the robot cannot use {mention.spec.name!r} as the {role} of {relation!r} "
@@ -511,4 +505,4 @@ def _say(detector: bool | str) -> str:
 
 
 __all__ = ["ChainGoal", "ChainResult", "Step", "Verdict", "ground", "lay_out", "plan", "read_goals", "report_lines",
-           "run_chain", "supported"]
+           "run_chain"]

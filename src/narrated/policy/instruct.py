@@ -14,10 +14,10 @@ from pathlib import Path
 
 from narrated.config.instruct import Config, InstructionError
 from narrated.goals import RELATIONS
-from narrated.policy.chain import plan, read_goals, report_lines, run_chain, supported
+from narrated.policy.chain import plan, read_goals, report_lines, run_chain
 from narrated.policy.checkpoint import load_policy
 from narrated.policy.envs.place import PlaceObjectEnv
-from narrated.policy.envs.tasks import Task
+from narrated.policy.envs.tasks import Task, roles
 from narrated.policy.rewards import load_detector
 from narrated.policy.video import record_rollout, save_rollout_video
 from narrated.seeds import TEST_SEED_START
@@ -49,7 +49,7 @@ def task_from_sentence(sentence: str, relations: tuple[str, ...] | None = None):
     if goal.relation not in relations:
         raise InstructionError(f"this policy carries out {', '.join(repr(r) for r in relations)}; {sentence!r} asks "
                                f"for {goal.relation!r}: use the default six-relation policy (no --policy)")
-    references, subjects = supported(goal.relation)
+    references, subjects = roles(goal.relation)
     subject, reference = lookup(goal.subject), lookup(goal.object)
     for phrase, spec, allowed, role in ((goal.subject, subject, subjects, "subject"),
                                         (goal.object, reference, references, "reference")):
