@@ -21,7 +21,6 @@ scores: it is printed beside the detector's verdict and never steers anything.
 from __future__ import annotations
 
 import dataclasses
-import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,7 +41,8 @@ from narrated.policy.envs.tasks import (
 )
 from narrated.policy.video import annotate, record_rollout, write_video
 from narrated.seeds import TEST_SEED_START
-from narrated.sim.assets import COLORS, AssetSpec, catalogue, lookup
+from narrated.sim import affordances
+from narrated.sim.assets import COLORS, AssetSpec, asset, catalogue, lookup
 
 #: Objects on the table: at least this many (distractors fill up), distractors stop at the most.
 OBJECTS = (3, 6)
@@ -269,14 +269,9 @@ def _check(step: SequencedGoal, subject: Mention, reference: Mention, keys: dict
 # --------------------------------------------------------------------------------------- layout
 
 
-@functools.cache
 def footprint(name: str) -> float:
-    """Half the diagonal (m) of an asset's footprint on the table, measured in a scene without a robot."""
-    from narrated.sim import TabletopScene
-
-    with TabletopScene(with_robot=False) as scene:
-        size = scene.objects[scene.add_object(name, (0.0, 0.0))].size
-    return float(np.hypot(size[0], size[1]) / 2)
+    """Half the diagonal (m) of an asset's footprint on the table (`narrated.sim.affordances.footprint`)."""
+    return float(np.hypot(*affordances.footprint(asset(name))) / 2)
 
 
 def lay_out(goals: tuple[ChainGoal, ...], rng: np.random.Generator) -> tuple[Placed, ...]:
