@@ -591,8 +591,13 @@ UNWRITABLE_SCHEMES: dict[str, str] = {
 
 
 def output_url(name: str, url: str) -> None:
-    """Raise `PathError` if store URL `url` cannot hold an output (`UNWRITABLE_SCHEMES`)."""
-    scheme = url.split("://", 1)[0].lower()
+    """Raise `PathError` if store URL `url` cannot hold an output (`UNWRITABLE_SCHEMES`), or names no place at all
+    (``s3://``)."""
+    scheme, _, rest = url.partition("://")
+    scheme = scheme.lower()
+    if not rest.strip("/"):
+        raise PathError(f"{flag(name)} {url} names no bucket or folder after {scheme}://; give one, e.g. "
+                        f"{scheme}://bucket/folder")
     for part in re.split(r"::|\+", scheme):  # "simplecache::memory://": the store under a cache counts
         if part in UNWRITABLE_SCHEMES:
             raise PathError(f"{flag(name)} {mask_secrets(url)}: a {part}:// store {UNWRITABLE_SCHEMES[part]}; write "
@@ -611,7 +616,7 @@ def _utf8_path(name: str, path: str | os.PathLike) -> None:
 
 
 #: A URL that went through `pathlib.Path`, which folds ``scheme://`` to ``scheme:/`` (an option typed `Path`).
-_COLLAPSED_URL = re.compile(r"^(?P<scheme>[A-Za-z][A-Za-z0-9+.-]*(?:::[A-Za-z][A-Za-z0-9+.-]*)*):/+(?=[^/])")
+_COLLAPSED_URL = re.compile(r"^(?P<scheme>[A-Za-z][A-Za-z0-9+.-]*(?:::[A-Za-z][A-Za-z0-9+.-]*)*):(?:/+(?=[^/])|$)")
 
 
 def check_paths(config: Any) -> None:

@@ -71,6 +71,15 @@ def test_a_url_given_to_a_local_path_option_is_refused_not_made_a_folder(argv, c
     assert SECRET.replace("/", "") not in outcome.err
 
 
+@pytest.mark.parametrize("argv", [("generate", "--out", "s3://"), ("finetune", "--data", "{data}", "--init", "None",
+                                                                   "--out", "gs:///"),
+                                  ("train-policy", "--output", "s3://", "--timesteps", "10")])
+def test_an_output_url_without_a_bucket_is_refused_before_work(argv, cli, clip):
+    outcome = cli([a.format(**clip) for a in argv])
+    assert_one_line_error(outcome, argv[0], 2, "names no bucket or folder after")
+    assert not outcome.changed
+
+
 def test_the_python_api_refuses_a_memory_output_too(tmp_path):
     from narrated.errors import PathError
     from narrated.staging import staged
