@@ -360,7 +360,7 @@ FIELD_RULES: dict[str, tuple[str, Any]] = {
     **{name: ("min", 0) for name in (
         "seed", "eval_every", "curve_every", "checkpoint_every", "learning_starts", "narrated_negatives",
         "later_negatives", "ablation_seeds", "sweep_seeds", "reference_negatives", "any_negatives",
-        "mined_negatives", "progress_epochs", "progress_negatives", "rollouts", "n_frames")},
+        "mined_negatives", "progress_epochs", "progress_negatives", "rollouts", "n_frames", "sentence_negatives")},
     "images": ("min", 2),
     "per_relation": ("min", 2),
     **{name: ("pos", None) for name in ("fps", "learning_rate", "lr", "margin", "pause")},
@@ -442,6 +442,7 @@ COUNT_LIMITS: dict[str, CountLimit] = {
     "reference_negatives": CountLimit(1000, _NEGATIVES),
     "any_negatives": CountLimit(1000, _NEGATIVES),
     "mined_negatives": CountLimit(1000, _NEGATIVES),
+    "sentence_negatives": CountLimit(1000, _NEGATIVES),
     "progress_negatives": CountLimit(1000, _NEGATIVES),
     "n_frames": CountLimit(10_000_000, "frames of one video, over 46 hours at 60 fps; a larger count is a damaged "
                                        "record or a typo"),

@@ -103,6 +103,9 @@ ROLLOUT_ACTION_STREAM = 9
 NARRATED_NEGATIVES_OFFSET = 1
 #: Fine-tuning's progress head is initialised, shuffled and its negatives drawn from ``--seed + PROGRESS_OFFSET``.
 PROGRESS_OFFSET = 2
+#: Fine-tuning's sentence negatives (`narrated.reward.pairs.sentence_negative_pairs`) are drawn from
+#: ``--seed + SENTENCE_NEGATIVES_OFFSET``.
+SENTENCE_NEGATIVES_OFFSET = 3
 
 
 def quality_video_seed(seed: int, video: int, validation: bool = False) -> int:

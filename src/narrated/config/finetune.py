@@ -48,6 +48,10 @@ class Config(CheckedNested):
     any_negatives: int = 0
     """Also this many from demonstrations of any pair whose narrated relation excludes this one
     (``scope="any"``)."""
+    sentence_negatives: int = 0
+    """Also this many negatives per last frame that change the sentence, not the frame: the utterance with
+    another relation the narrated one excludes ("in the bowl" -> "on the bowl",
+    `narrated.reward.pairs.sentence_negative_pairs`); 0: off."""
     mined_negatives: int = 3
     """Also, each epoch, this many negatives per last frame mined from the demonstrations with the same
     kind of reference (any subject) whose narrated relation excludes this one: those the current model

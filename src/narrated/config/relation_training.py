@@ -44,6 +44,9 @@ class RelationShape:
     """Pairwise box features in the scorer (`narrated.reward.model.relative_features`)."""
     containment: bool = False
     """Bounded containment features in the scorer (`narrated.reward.model.containment_features`)."""
+    word_vectors: bool = False
+    """Each word also gets its fixed sentence-embedding vector (`narrated.reward.word_vectors`; needs the
+    embeddings extra), so unseen objects' names say what kind of thing they are."""
 
 
 #: How a command nests them: the flags stay flat.

@@ -25,8 +25,10 @@ from narrated.detect.base import Detection, SegmentationDetector, detect_goal
 from narrated.detect.matching import PhraseMatcher, match_goal
 from narrated.errors import NarratedError
 from narrated.goals import Goal
+from narrated.language.tokenize import tokenize
 from narrated.reward.checkpoint import load_checkpoint, save_checkpoint
 from narrated.reward.features import spatial_features
+from narrated.reward.word_vectors import word_vectors
 
 #: The checkpoint shipped inside the package (see docs/reward.md for the command that trains it).
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "default"
@@ -113,8 +115,18 @@ class RewardDetector:
         self.parse(sentence)  # raise a clear error on an empty or unparseable sentence
         return sentence
 
+    def _encode(self, sentences: list[str]) -> tuple[np.ndarray, np.ndarray]:
+        """Padded word ids and lengths of `sentences`; with word vectors, words the vocabulary lacks are first
+        added with their fixed vectors (`RelationModule.add_words`), not read as the unknown word."""
+        if self.model.config.word_vectors:
+            new = sorted({w for s in sentences for w in tokenize(s)} - set(self.vocab.words))
+            if new:
+                self.model.add_words(torch.from_numpy(word_vectors(new)))
+                self.vocab.add(new)
+        return self.vocab.encode(sentences)
+
     def _embed_uncached(self, sentence: str) -> tuple[torch.Tensor, float, tuple[float, ...]]:
-        ids, lengths = self.vocab.encode([sentence])
+        ids, lengths = self._encode([sentence])
         with torch.no_grad():
             relation, weights = self.model.encode(torch.from_numpy(ids), torch.from_numpy(lengths))
             threshold = float(self.model.threshold(relation)[0])
@@ -136,8 +148,6 @@ class RewardDetector:
 
     def attention(self, sentence: str | Goal) -> list[tuple[str, float]]:
         """The BiLSTM attention weight of each word (they sum to 1)."""
-        from narrated.language.tokenize import tokenize
-
         text = self._text(sentence)
         return list(zip(tokenize(text), self._embedding(text)[2], strict=True))
 
@@ -280,7 +290,7 @@ class RewardDetector:
         half = features.shape[1] // 2
         sentences = sorted(set(examples.sentences))
         lookup = {s: i for i, s in enumerate(sentences)}
-        ids, lengths = self.vocab.encode(sentences)
+        ids, lengths = self._encode(sentences)
         with torch.no_grad():
             relation, _ = self.model.encode(torch.from_numpy(ids), torch.from_numpy(lengths))
             relation = relation[torch.tensor([lookup[s] for s in examples.sentences], dtype=torch.long)]

@@ -31,14 +31,16 @@ from narrated.reward.pairs import (
     mined_negative_sampler,
     narrated_negative_pairs,
     random_negative_sampler,
+    sentence_negative_pairs,
     shifted_sampler,
 )
-from narrated.reward.pretrain import epoch_checkpointer, extra_words, run_folder
+from narrated.reward.pretrain import epoch_checkpointer, extra_words, fresh_module, run_folder
 from narrated.reward.progress import ProgressSettings, progress_set, train_progress
 from narrated.reward.scenes import BoxExamples
 from narrated.reward.train import TrainSettings, train
 from narrated.reward.vocab import Vocabulary
-from narrated.seeds import NARRATED_NEGATIVES_OFFSET, PROGRESS_OFFSET
+from narrated.reward.word_vectors import word_vectors
+from narrated.seeds import NARRATED_NEGATIVES_OFFSET, PROGRESS_OFFSET, SENTENCE_NEGATIVES_OFFSET
 from narrated.staging import fetch, staged
 
 __all__ = ["Config", "finetune", "grow_vocabulary", "initial_model", "negative_sampler", "run"]
@@ -56,6 +58,8 @@ def grow_vocabulary(model, vocab, sentences: list[str]):
     new = grown.embedding.weight.detach().clone()
     new[: old.shape[0]] = old
     state["embedding.weight"] = new
+    if config.word_vectors:
+        state["word_vectors"] = torch.cat([state["word_vectors"], torch.from_numpy(word_vectors(added))])
     grown.load_state_dict(state)
     with torch.no_grad():
         grown.embedding.weight[0].zero_()
@@ -75,10 +79,7 @@ def initial_model(config: Config, sentences: list[str]):
             return model, vocab
         return grow_vocabulary(model, vocab, sentences).train(), vocab
     vocab = Vocabulary.build(sentences, extra=extra_words())
-    shape = config.model
-    model_config = ModelConfig(len(vocab), shape.embed_dim, shape.hidden, with_size=shape.with_size,
-                               relative=shape.relative, containment=shape.containment)
-    return RelationModule(model_config), vocab
+    return fresh_module(config.model, vocab), vocab
 
 
 def negative_sampler(config: Config, demos, model, vocab, static=None):
@@ -101,6 +102,9 @@ def negative_sampler(config: Config, demos, model, vocab, static=None):
                 pairs = concatenate_pairs(pairs, narrated_negative_pairs(demos, with_size, count,
                                                                          config.seed + NARRATED_NEGATIVES_OFFSET,
                                                                          scope=scope))
+        if config.sentence_negatives > 0:
+            pairs = concatenate_pairs(pairs, sentence_negative_pairs(demos, with_size, config.sentence_negatives,
+                                                                     config.seed + SENTENCE_NEGATIVES_OFFSET))
         sampler = fixed_sampler(pairs)
         if config.mined_negatives > 0:
             sampler = mined_negative_sampler(demos, with_size, model, vocab, pairs, config.mined_negatives,

@@ -42,6 +42,10 @@ class ModelConfig:
         progress: the module has a progress head (`ProgressHead`: dense per-frame progress toward the
             sentence's goal, in [0, 1]). Checkpoints without the key load as False.
         progress_hidden: width of the progress head's hidden layers.
+        word_vectors: length of the fixed pretrained vector each word also gets (`word_vectors` buffer,
+            sentence-embedding vectors of the words, `narrated.reward.word_vectors`), projected and added to
+            its learned embedding: words the demonstrations never use (the unseen objects' names) still
+            say what kind of thing they name. 0: none (checkpoints without the key).
     """
 
     vocab_size: int
@@ -56,6 +60,7 @@ class ModelConfig:
     containment: bool = False
     progress: bool = False
     progress_hidden: int = 64
+    word_vectors: int = 0
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -169,6 +174,9 @@ class RelationModule(nn.Module):
         self.threshold_head = nn.Sequential(
             nn.Linear(2 * config.hidden, config.threshold_hidden), nn.ReLU(), nn.Linear(config.threshold_hidden, 1)
         )
+        if config.word_vectors:
+            self.register_buffer("word_vectors", torch.zeros(config.vocab_size, config.word_vectors))
+            self.word_projection = nn.Linear(config.word_vectors, config.embed_dim, bias=False)
         # Created last, so that a module with a progress head initialises every other layer as one without.
         self.progress_head = ProgressHead(config) if config.progress else None
 
@@ -184,15 +192,44 @@ class RelationModule(nn.Module):
             torch.manual_seed(seed)
             self.progress_head = ProgressHead(self.config)
 
+    def set_word_vectors(self, vectors: torch.Tensor) -> None:
+        """Fill the fixed word vectors (vocab_size, word_vectors); rows of PAD and UNK should be zero.
+
+        Raises:
+            ValueError: the module has no word vectors, or `vectors` has another shape.
+        """
+        if not self.config.word_vectors:
+            raise ValueError("this relation module has no word vectors")
+        if tuple(vectors.shape) != tuple(self.word_vectors.shape):
+            raise ValueError(f"word vectors must be {tuple(self.word_vectors.shape)}, got {tuple(vectors.shape)}")
+        self.word_vectors.copy_(vectors)
+
+    def add_words(self, vectors: torch.Tensor) -> None:
+        """Know ``len(vectors)`` more words (appended ids): each gets the unknown word's learned embedding and
+        its own fixed vector, so a word no sentence of training used still says what it names.
+
+        Raises:
+            ValueError: the module has no word vectors.
+        """
+        if not self.config.word_vectors:
+            raise ValueError("this relation module has no word vectors")
+        with torch.no_grad():
+            unknown = self.embedding.weight[1:2].expand(len(vectors), -1)
+            weight = torch.cat([self.embedding.weight, unknown])
+            self.embedding = nn.Embedding.from_pretrained(weight, freeze=False, padding_idx=0)
+            self.word_vectors = torch.cat([self.word_vectors, vectors.to(self.word_vectors.dtype)])
+        self.config = replace(self.config, vocab_size=weight.shape[0])
+
     def encode(self, ids: torch.Tensor, lengths: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Relation embeddings v_s (B, 2 hidden) and attention weights (B, T) of padded word ids."""
         if self.training and self.config.word_dropout > 0:
             dropped = torch.rand(ids.shape, device=ids.device) < self.config.word_dropout
             ids = torch.where(dropped & (ids > 0), torch.ones_like(ids), ids)
+        embedded = self.embedding(ids)
+        if self.config.word_vectors:
+            embedded = embedded + self.word_projection(self.word_vectors[ids])
         # Packed, so that the backward direction starts at each sentence's last word, not at padding.
-        packed = nn.utils.rnn.pack_padded_sequence(
-            self.embedding(ids), lengths.cpu(), batch_first=True, enforce_sorted=False
-        )
+        packed = nn.utils.rnn.pack_padded_sequence(embedded, lengths.cpu(), batch_first=True, enforce_sorted=False)
         states, _ = nn.utils.rnn.pad_packed_sequence(self.lstm(packed)[0], batch_first=True,
                                                      total_length=ids.shape[1])
         logits = self.attention(states).squeeze(-1)

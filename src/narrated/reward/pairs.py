@@ -12,6 +12,7 @@ or whose utterance does not parse, are skipped. Ground-truth (``gt_*``) columns 
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,6 +29,7 @@ from narrated.goals import Goal
 from narrated.language import ParseError, parse_goal
 from narrated.reward.scenes import BoxExamples
 from narrated.reward.train import PairSet, example_features
+from narrated.sim.narration import RELATION_PHRASES
 
 
 @dataclass
@@ -260,9 +262,59 @@ def concatenate_pairs(first: PairSet, second: PairSet) -> PairSet:
     """The pairs of `first` then those of `second` (sentence lists merged)."""
     sentences = sorted(set(first.sentences) | set(second.sentences))
     lookup = {s: i for i, s in enumerate(sentences)}
-    index = [np.array([lookup[p.sentences[i]] for i in p.sentence_index], dtype=np.int64) for p in (first, second)]
+
+    def reindex(pairs: PairSet, index: np.ndarray) -> np.ndarray:
+        return np.array([lookup[pairs.sentences[i]] for i in index], dtype=np.int64)
+
+    index = [reindex(p, p.sentence_index) for p in (first, second)]
+    crossed = None
+    if first.negative_sentence_index is not None or second.negative_sentence_index is not None:
+        crossed = np.concatenate([reindex(p, p.negative_sentences()) for p in (first, second)])
     return PairSet(sentences, np.concatenate(index), np.concatenate([first.positive, second.positive]),
-                   np.concatenate([first.negative, second.negative]))
+                   np.concatenate([first.negative, second.negative]), crossed)
+
+
+def counterfactual_sentence(utterance: str, relation: str, other: str, rng: np.random.Generator) -> str | None:
+    """`utterance` with its phrase of `relation` replaced by a phrase of `other` (a motion phrase for a motion
+    phrase where `other` has one: "into" -> "onto"), the rest of the wording kept; None if no phrase of
+    `relation` is found in it (the last, longest occurrence is replaced)."""
+    static, motion = RELATION_PHRASES[relation]
+    for phrase in sorted(static + motion, key=len, reverse=True):
+        found = list(re.finditer(rf"(?<![\w'-]){re.escape(phrase)}(?![\w'-])", utterance, flags=re.IGNORECASE))
+        if found:
+            other_static, other_motion = RELATION_PHRASES[other]
+            choices = other_motion if phrase in motion and other_motion else other_static
+            start, end = found[-1].span()
+            return utterance[:start] + choices[int(rng.integers(len(choices)))] + utterance[end:]
+    return None
+
+
+def sentence_negative_pairs(demos: DemonstrationExamples, with_size: bool, per_positive: int = 2,
+                            seed: int = 0) -> PairSet:
+    """Negatives that change the sentence, not the frame: each last frame under its own utterance against the
+    same frame under the utterance with another relation that the narrated one excludes (`EXCLUSIVE`:
+    "the orange is in the bowl" -> "the orange is on the bowl"), `per_positive` of them, the relation drawn
+    at random. Only the narration is read; the rewording keeps everything but the relation phrase, so no
+    wording but the relation tells the two apart (`counterfactual_sentence`)."""
+    rng = np.random.default_rng(seed)
+    rows = demos.positives
+    features = example_features(rows, with_size)
+    chosen: list[tuple[int, str, str]] = []
+    for index, (sentence, relation) in enumerate(zip(rows.sentences, rows.relations, strict=True)):
+        others = EXCLUSIVE.get(relation, ())
+        if relation not in RELATION_PHRASES or not others:
+            continue
+        for pick in rng.choice(len(others), size=min(per_positive, len(others)), replace=False):
+            reworded = counterfactual_sentence(sentence, relation, others[int(pick)], rng)
+            if reworded is not None and reworded != sentence:
+                chosen.append((index, sentence, reworded))
+    sentences = sorted({s for _, true, false in chosen for s in (true, false)})
+    lookup = {s: i for i, s in enumerate(sentences)}
+    rows_index = np.array([i for i, _, _ in chosen], dtype=np.int64)
+    width = features.shape[1]
+    picked = features[rows_index] if len(rows_index) else np.zeros((0, width), dtype=np.float32)
+    return PairSet(sentences, np.array([lookup[t] for _, t, _ in chosen], dtype=np.int64), picked, picked.copy(),
+                   np.array([lookup[f] for _, _, f in chosen], dtype=np.int64))
 
 
 def random_negative_sampler(
@@ -335,11 +387,13 @@ def mined_negative_sampler(demos: DemonstrationExamples, with_size: bool, model,
     lookup = {s: i for i, s in enumerate(sentences)}
     row_sentence = np.array([lookup[s] for s in rows.sentences], dtype=np.int64)
     fixed_index = np.array([lookup[fixed.sentences[i]] for i in fixed.sentence_index], dtype=np.int64)
+    fixed_crossed = None if fixed.negative_sentence_index is None else np.array(
+        [lookup[fixed.sentences[i]] for i in fixed.negative_sentence_index], dtype=np.int64)
     ids, lengths = vocab.encode(sentences)
 
     def sample(rng: np.random.Generator) -> PairSet:
         if len(positive_index) == 0:
-            return PairSet(sentences, fixed_index, fixed.positive, fixed.negative)
+            return PairSet(sentences, fixed_index, fixed.positive, fixed.negative, fixed_crossed)
         was_training = model.training
         model.eval()
         with torch.no_grad():
@@ -354,9 +408,10 @@ def mined_negative_sampler(demos: DemonstrationExamples, with_size: bool, model,
         starts = np.searchsorted(ranked, ranked, side="left")
         keep = order[(np.arange(len(order)) - starts) < per_positive]
         chosen_pos, chosen_neg = positive_index[keep], candidate_index[keep]
+        crossed = None if fixed_crossed is None else np.concatenate([fixed_crossed, row_sentence[chosen_pos]])
         return PairSet(sentences, np.concatenate([fixed_index, row_sentence[chosen_pos]]),
                        np.concatenate([fixed.positive, features[chosen_pos].numpy()]),
-                       np.concatenate([fixed.negative, features[chosen_neg].numpy()]))
+                       np.concatenate([fixed.negative, features[chosen_neg].numpy()]), crossed)
 
     return sample
 
@@ -391,6 +446,6 @@ def shifted_sampler(sampler: Callable[[np.random.Generator], PairSet], max_shift
             shift = rng.uniform(-max_shift, max_shift, (len(features), 2))
             zoom = rng.uniform(1 - max_zoom, 1 + max_zoom, len(features))
             moved.append(shift_features(features, shift, zoom))
-        return PairSet(pairs.sentences, pairs.sentence_index, *moved)
+        return PairSet(pairs.sentences, pairs.sentence_index, *moved, pairs.negative_sentence_index)
 
     return sample

@@ -16,7 +16,7 @@ from rich.console import Console
 from rich.markup import escape
 
 from narrated.config.pretrain import Config
-from narrated.config.relation_training import flat_record
+from narrated.config.relation_training import RelationShape, flat_record
 from narrated.language.relations import SUPPORTED_PHRASES
 from narrated.language.tokenize import tokenize
 from narrated.reward.checkpoint import load_checkpoint, save_checkpoint
@@ -26,6 +26,7 @@ from narrated.reward.static import BiasModel, build_static_set
 from narrated.reward.train import TrainSettings, save_trainer_state, train
 from narrated.reward.visual_genome import load_visual_genome
 from narrated.reward.vocab import Vocabulary
+from narrated.reward.word_vectors import WORD_VECTOR_SIZE, word_vectors
 from narrated.sim.assets import COLORS, catalogue
 from narrated.staging import fetch, staged
 
@@ -47,6 +48,16 @@ def static_examples(config: Config):
                             progress=config.progress)
 
 
+def fresh_module(shape: RelationShape, vocab: Vocabulary) -> RelationModule:
+    """A newly initialised relation module of `shape` for `vocab` (its word vectors filled, if it has them)."""
+    model = RelationModule(ModelConfig(len(vocab), shape.embed_dim, shape.hidden, with_size=shape.with_size,
+                                       relative=shape.relative, containment=shape.containment,
+                                       word_vectors=WORD_VECTOR_SIZE if shape.word_vectors else 0))
+    if shape.word_vectors:
+        model.set_word_vectors(torch.from_numpy(word_vectors(vocab.words)))
+    return model
+
+
 def pretrain(config: Config, static=None):
     """Train a fresh relation module on a static set; returns (model, vocab, static set, history)."""
     static = static if static is not None else static_examples(config)
@@ -55,8 +66,7 @@ def pretrain(config: Config, static=None):
     vocab = Vocabulary.build(static.sentences, extra=extra_words())
     torch.manual_seed(config.seed)
     shape = config.model
-    model = RelationModule(ModelConfig(len(vocab), shape.embed_dim, shape.hidden, with_size=shape.with_size,
-                                       relative=shape.relative, containment=shape.containment))
+    model = fresh_module(shape, vocab)
     resume = config.out if config.resume else None
     if resume is not None and (config.out / "config.json").is_file():
         model, vocab, _ = load_checkpoint(config.out)

@@ -34,12 +34,20 @@ class PairSet:
         sentence_index: (P,) index into `sentences` of each pair.
         positive: (P, 2F) features [subject, object] of the positive configuration.
         negative: (P, 2F) features of the negative configuration.
+        negative_sentence_index: (P,) index into `sentences` of the sentence the negative is scored with, where
+            it is another one (a counterfactual sentence of the same frame,
+            `narrated.reward.pairs.sentence_negative_pairs`); None: every negative under its pair's sentence.
     """
 
     sentences: list[str]
     sentence_index: np.ndarray
     positive: np.ndarray
     negative: np.ndarray
+    negative_sentence_index: np.ndarray | None = None
+
+    def negative_sentences(self) -> np.ndarray:
+        """(P,) index of the sentence each negative is scored with."""
+        return self.sentence_index if self.negative_sentence_index is None else self.negative_sentence_index
 
     def __len__(self) -> int:
         return len(self.sentence_index)
@@ -81,24 +89,33 @@ class TrainSettings:
 
 def pair_loss(model, vocab, pairs: PairSet, index: np.ndarray, margin: float,
               score_bce: float = 0.0) -> tuple[torch.Tensor, dict]:
-    """Hinge + threshold cross-entropy of the pairs at `index`; returns (loss, metrics)."""
-    unique, inverse = np.unique(pairs.sentence_index[index], return_inverse=True)
+    """Hinge + threshold cross-entropy of the pairs at `index`; returns (loss, metrics).
+
+    A pair whose negative is scored with another sentence (`PairSet.negative_sentence_index`) compares the
+    two sentences' scores of one frame, and each side's threshold is its own sentence's.
+    """
+    crossed = pairs.negative_sentence_index is not None
+    wanted = np.concatenate([pairs.sentence_index[index], pairs.negative_sentences()[index]]) if crossed \
+        else pairs.sentence_index[index]
+    unique, inverse = np.unique(wanted, return_inverse=True)
     ids, lengths = vocab.encode([pairs.sentences[i] for i in unique])
     relation, _ = model.encode(torch.from_numpy(ids), torch.from_numpy(lengths))
     relation = relation[torch.from_numpy(inverse.reshape(-1))]
+    relation, negative_relation = (relation[: len(index)], relation[len(index):]) if crossed else (relation, relation)
     half = pairs.positive.shape[1] // 2
     positive = torch.from_numpy(pairs.positive[index])
     negative = torch.from_numpy(pairs.negative[index])
     s_pos = model.score_embedded(relation, positive[:, :half], positive[:, half:])
-    s_neg = model.score_embedded(relation, negative[:, :half], negative[:, half:])
+    s_neg = model.score_embedded(negative_relation, negative[:, :half], negative[:, half:])
     hinge = F.relu(margin - s_pos + s_neg).mean()
     threshold = model.threshold(relation)
-    logits = torch.cat([s_pos.detach() - threshold, s_neg.detach() - threshold])
+    negative_threshold = model.threshold(negative_relation) if crossed else threshold
+    logits = torch.cat([s_pos.detach() - threshold, s_neg.detach() - negative_threshold])
     targets = torch.cat([torch.ones_like(s_pos), torch.zeros_like(s_neg)])
     bce = F.binary_cross_entropy_with_logits(logits, targets)
     ranked = (s_pos > s_neg).float().mean().item()
     if score_bce > 0:
-        scored = torch.cat([s_pos - threshold.detach(), s_neg - threshold.detach()])
+        scored = torch.cat([s_pos - threshold.detach(), s_neg - negative_threshold.detach()])
         bce = bce + score_bce * F.binary_cross_entropy_with_logits(scored, targets)
     return hinge + bce, {"hinge": hinge.item(), "threshold_bce": bce.item(), "pair_accuracy": ranked}
 
