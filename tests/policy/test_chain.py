@@ -152,3 +152,15 @@ def test_without_the_detector_only_the_rule_is_reported(policy):
     assert all(step.attempts == 1 for step in result.steps)  # no judge, no retry
     lines = report_lines(result)
     assert "by the reward detector" not in lines[-1] and not any("broke" in line for line in lines)
+
+
+def test_a_detector_that_cannot_be_loaded_is_one_line(policy, monkeypatch):
+    from narrated.policy import rewards
+
+    def broken():
+        raise RuntimeError("no checkpoint here\nsecond line")
+
+    monkeypatch.setattr(rewards, "load_detector", broken)
+    with pytest.raises(InstructionError, match=r"cannot be loaded \(no checkpoint here\).*--no-detector") as caught:
+        run_chain(Config("put the duck in the red box"), policy)
+    assert "\n" not in str(caught.value)

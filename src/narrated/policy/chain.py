@@ -330,6 +330,7 @@ def _clear(xy, radius: float, placed: list[Placed], points=()) -> bool:
 
 
 def _place_references(references: list[str], rng: np.random.Generator) -> list[Placed] | None:
+    """The references one to a slot across the region's width, in a random order; None if two overlap."""
     width = REGION_SIZE[1] / len(references)
     placed: list[Placed] = []
     for slot, key in zip(rng.permutation(len(references)), references, strict=True):
@@ -393,7 +394,12 @@ def run_chain(config: Config, policy, scorer=None) -> ChainResult:
     seed = TEST_SEED_START + config.seed
     objects = lay_out(goals, np.random.default_rng([seed, len(goals)]))
     if config.detector and scorer is None:
-        scorer = load_detector()
+        try:
+            scorer = load_detector()
+        except (OSError, ValueError, KeyError, RuntimeError) as error:
+            raise InstructionError(f"the reward detector that closes the loop cannot be loaded "
+                                   f"({str(error).splitlines()[0]}); reinstall narrated, or pass --no-detector "
+                                   "to run open loop, scored by the rule only") from error
     env = PlaceObjectEnv(obs_mode=policy.obs_mode, task=None, instruction=goals[0].sentence, **policy.env_kwargs())
     if env.goal_features != policy.goal_features:
         env.close()
