@@ -118,6 +118,10 @@ DAMAGES = {
     "data-lacks-state": (lambda r: _drop(r / "data" / "chunk-000" / "file-000.parquet", "observation.state"),
                          "lacks the column(s) observation.state", "file-000.parquet"),
     "data-unknown-episode": (lambda r: _retag_data(r), "is not one of meta/episodes' episodes", "data"),
+    "no-episodes": (lambda r: pq.write_table(pq.read_table(r / EPISODES).slice(0, 0), r / EPISODES),
+                    "lists no episode", "meta/episodes"),
+    "newer-version": (lambda r: _info(r, lambda i: i.update(codebase_version="v3.1")),
+                      "write it as v3.0, or use a narrated that reads v3.1", "lr"),
 }
 
 

@@ -192,14 +192,17 @@ def read_lerobot(path: str | Path) -> LeRobotFolder:
         raise LeRobotError(f"{root} is {what} (meta/info.json has no codebase_version); give ingest a video file "
                            "or a LeRobot v3.0 folder")
     if version != CODEBASE_VERSION:
-        raise LeRobotError(f"{root} is a LeRobot {version} dataset; narrated reads LeRobot "
-                           f"{CODEBASE_VERSION}: convert it first (lerobot's convert_dataset_v21_to_v30)")
+        how = ("convert it first (lerobot's convert_dataset_v21_to_v30)" if str(version).startswith(("v1", "v2"))
+               else f"write it as {CODEBASE_VERSION}, or use a narrated that reads {version}")
+        raise LeRobotError(f"{root} is a LeRobot {version} dataset; narrated reads LeRobot {CODEBASE_VERSION}: {how}")
     video_key = _check_info(info, info_path)
     tasks = _read_tasks(root / "meta" / "tasks.parquet")
     paths = sorted((root / "meta" / "episodes").glob("*/*.parquet"))
     if not paths:
         raise LeRobotError(f"{root}/meta/episodes holds no parquet file; the dataset is incomplete")
     rows = [(p, row) for p in paths for row in _episode_rows(p, video_key)]
+    if not rows:
+        raise LeRobotError(f"{root}/meta/episodes lists no episode; there is nothing to ingest (re-export the dataset)")
     _check_indices(rows, info, info_path)
     episodes = sorted((row for _, row in rows), key=lambda row: row["episode_index"])
     folder = LeRobotFolder(root, info, tasks, episodes, video_key)
