@@ -281,3 +281,18 @@ def test_a_path_that_is_not_utf8_is_one_line(argv, cli, clip):
     outcome = cli([a.format(**clip) for a in argv])  # bytes 0xff / 0xe9 reach Python as surrogates
     assert_one_line_error(outcome, argv[0], 2, "is not UTF-8 (byte 0x")
     assert not outcome.changed
+
+
+@pytest.mark.parametrize("text,message", [
+    ('{"segments": [{"start": 0, "end": 1' + "0" * 400 + ', "text": "hi"}]}', "has end a huge number"),
+    ('{"words": 5}', "'words' is a list of word objects"),
+    ('{"segments": [{"start": 0, "end": 1, "text": "hi", "words": 7}]}', "'words' is a list of word objects"),
+    ('{"segments": [5, {"words": [{"word": "a", "start": 0, "end": 1}]}]}', "segment 1 is not an object"),
+], ids=["400-digit-time", "words-a-number", "segment-words-a-number", "segment-a-number"])
+def test_json_transcripts_of_the_wrong_shape_are_one_line(text, message, tmp_path):
+    from narrated.demos.transcripts import TranscriptError, read_transcript
+
+    path = tmp_path / "odd.json"
+    path.write_text(text)
+    with pytest.raises(TranscriptError, match=message):
+        read_transcript(path)

@@ -249,6 +249,10 @@ def parse_word_json(text: str, source: str = "transcript", pause: float = DEFAUL
             f"{source}: expected a list of segments or an object with 'segments' (faster-whisper's shape)"
         )
     if any(isinstance(s, dict) and s.get("words") for s in segments):
+        for number, segment in enumerate(segments, 1):
+            if not isinstance(segment, dict) or not isinstance(segment.get("words") or [], list):
+                raise TranscriptError(f"{source}: segment {number} is not an object whose 'words' is a list of "
+                                      "word objects (faster-whisper's shape)")
         words = [_word(w, source, n) for n, s in enumerate(segments, 1) for w in (s.get("words") or [])]
         for previous, word in zip(words, words[1:], strict=False):
             if word.start < previous.start:
@@ -276,9 +280,14 @@ def _number(item: dict, key: str, source: str, what: str) -> float:
     value = item.get(key)
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise TranscriptError(f"{source}: {what} has no numeric {key!r}; every word and segment needs start and end")
-    if not math.isfinite(value) or value < 0:
-        raise TranscriptError(f"{source}: {what} has {key} {value!r}; times must be finite and at least 0 s")
-    return float(value)
+    try:
+        seconds = float(value)  # an integer of 400 digits does not fit a float
+    except OverflowError:
+        seconds = math.inf
+    if not math.isfinite(seconds) or seconds < 0:
+        shown = repr(value) if isinstance(value, float) or abs(value) < 10**18 else "a huge number"
+        raise TranscriptError(f"{source}: {what} has {key} {shown}; times must be finite and at least 0 s")
+    return seconds
 
 
 def _word(item, source: str, segment_number: int) -> Word:
