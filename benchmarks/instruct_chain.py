@@ -27,8 +27,9 @@ from pathlib import Path
 
 import numpy as np
 
-FIVE_GOALS = ("put the duck in the red box, then put the orange to the left of the blue bowl, after that put the cube "
-              "behind the red box, next put the lego in the blue bowl, and finally put the ball in front of the blue bowl")
+FIVE_GOALS = ("put the duck in the red box, then put the orange to the left of the blue bowl, after that put the "
+              "cube behind the red box, next put the lego in the blue bowl, and finally put the ball in front of the "
+              "blue bowl")
 CONNECTIVES = (", then ", " and then ", ". after that, ", ", next ", ". ")
 PHRASES = {"in": "in", "on": "on", "behind": "behind", "in front of": "in front of", "left of": "to the left of",
            "right of": "to the right of"}
@@ -75,7 +76,7 @@ def random_chain(split: str, rng: np.random.Generator):
 
 
 def chains(count: int, seed: int) -> None:
-    from narrated.config.instruct import Config
+    from narrated.config.instruct import Config, InstructionError
     from narrated.policy.chain import plan, run_chain
     from narrated.policy.checkpoint import load_policy
     from narrated.policy.instruct import DEFAULT_POLICY
@@ -85,24 +86,35 @@ def chains(count: int, seed: int) -> None:
     for split in ("seen", "unseen"):
         rng = np.random.default_rng([seed, split == "unseen"])
         rows = {0: [], 2: []}
-        misparsed = 0
+        misparsed = refused = 0
         for index in range(count):
             goals, sentence = random_chain(split, rng)
-            planned = [(g.subject.split()[-1], g.relation, g.reference.split()[-1]) for g in plan(sentence)]
+            try:
+                planned = [(g.subject.split()[-1], g.relation, g.reference.split()[-1]) for g in plan(sentence)]
+            except InstructionError as error:
+                planned = str(error)
             if planned != goals:
                 misparsed += 1
                 print(f"  misparsed: {sentence!r} -> {planned}")
             for retries in rows:
-                result = run_chain(Config(sentence, seed=seed * 1000 + index, retries=retries), policy, scorer)
+                try:
+                    result = run_chain(Config(sentence, seed=seed * 1000 + index, retries=retries), policy, scorer)
+                except InstructionError as error:  # no layout: reported apart, not a policy failure
+                    print(f"  refused: {sentence!r}: {error}")
+                    refused += retries == 0
+                    continue
                 steps = [s.verdict.rule for s in result.steps]
                 rows[retries].append((result.completed("rule"), steps))
+                print(f"  {split} retries={retries} completed {result.completed('rule')}/5 "
+                      f"(tries {[s.attempts for s in result.steps]}): {sentence}", flush=True)
         for retries, runs in rows.items():
             completed = np.array([c for c, _ in runs])
             per_step = np.mean([ok for _, steps in runs for ok in steps])
             loop = "closed loop (--retries 2)" if retries else "open loop (--retries 0)"
             print(f"{split}, {loop}: average completed {completed.mean():.2f} of 5 (min {completed.min()}, "
                   f"max {completed.max()}), full chains {np.mean(completed == 5):.2f}, per-step success "
-                  f"{per_step:.3f}, {count} chains, {misparsed} misparsed")
+                  f"{per_step:.3f}, over {len(runs)} chains laid out of {count} ({refused} refused: no layout; "
+                  f"{misparsed} misparsed)")
 
 
 def main() -> None:
