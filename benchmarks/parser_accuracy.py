@@ -92,9 +92,9 @@ def expected(entry: dict) -> str:
 
 
 def evaluate(backend: str, entries: list[dict]) -> dict:
-    started = time.perf_counter()
+    started, cpu = time.perf_counter(), time.process_time()
     results = [(entry, outcome(entry["sentence"], backend)) for entry in entries]
-    seconds = time.perf_counter() - started
+    seconds, cpu = time.perf_counter() - started, time.process_time() - cpu
     groups = {
         "all 289": [r for r in results if r[0]["style"] != "failure-kind"],
         "goals, template": [r for r in results if "error" not in r[0] and r[0]["style"] == "template"],
@@ -105,7 +105,12 @@ def evaluate(backend: str, entries: list[dict]) -> dict:
     }
     scores = {name: (sum(got == expected(e) for e, got in rows), len(rows)) for name, rows in groups.items()}
     failures = [(e["sentence"], expected(e), got) for e, got in results if got != expected(e)]
-    return {"scores": scores, "failures": failures, "ms_per_utterance": 1000 * seconds / len(entries)}
+    return {
+        "scores": scores,
+        "failures": failures,
+        "ms_per_utterance": 1000 * seconds / len(entries),
+        "cpu_ms_per_utterance": 1000 * cpu / len(entries),
+    }
 
 
 def load_real_style(path: Path) -> list[dict]:
@@ -199,9 +204,9 @@ def _goal_heads(goals: list[Goal]) -> list[tuple[str, str, str]]:
 
 def evaluate_public(backend: str, entries: list[dict]) -> dict:
     """Head noun + relation accuracy of one backend on a public set, and the goals it mislabels."""
-    started = time.perf_counter()
+    started, cpu = time.perf_counter(), time.process_time()
     parses = [(entry, parsed_all(entry["sentence"], backend)) for entry in entries]
-    seconds = time.perf_counter() - started
+    seconds, cpu = time.perf_counter() - started, time.process_time() - cpu
     results = [(entry, [parsed.goal for parsed in got]) for entry, got in parses]
     rows = [(entry, _goal_heads(entry["goals"]), _goal_heads(got)) for entry, got in results]
     # What a pipeline that drops unsure parses (`narrated ingest`) keeps: goals at or above UNSURE.
@@ -228,6 +233,7 @@ def evaluate_public(backend: str, entries: list[dict]) -> dict:
         "scores": scores,
         "failures": failures,
         "ms_per_utterance": 1000 * seconds / len(entries),
+        "cpu_ms_per_utterance": 1000 * cpu / len(entries),
         "by_source": {source: tuple(tally) for source, tally in by_source.items()},
     }
 
@@ -255,7 +261,9 @@ def _print_reports(backends: list[str], evaluate_backend, label: str, show_failu
             print(f"  {backend}: unavailable ({error})")
             continue
         parts = [f"{name} {hit}/{n} = {hit / n:.1%}" for name, (hit, n) in report["scores"].items() if n]
-        speed = f"; {report['ms_per_utterance']:.2f} ms/utterance" if "ms_per_utterance" in report else ""
+        speed = ""
+        if "ms_per_utterance" in report:  # CPU time too: the wall time depends on the machine's other load
+            speed = f"; {report['ms_per_utterance']:.2f} ms/utterance ({report['cpu_ms_per_utterance']:.2f} ms CPU)"
         print(f"  {backend}: {label}" + "; ".join(parts) + speed)
         if len(report.get("by_source", {})) > 1:
             print("      by source: " + "; ".join(f"{s} {hit}/{n}" for s, (hit, n) in report["by_source"].items()))
