@@ -175,8 +175,8 @@ class _Tree:
             label = f"{module}:{current}"
             if label in pieces or current not in bound:
                 continue
-            kind, node = bound[current]
-            if kind == "import":
+            _, node = bound[current]
+            if isinstance(node, ast.Import | ast.ImportFrom):
                 modules += self._imported(module, node, current)
                 pieces[label] = ""
                 continue
@@ -246,9 +246,9 @@ def _absolute(module: str, is_package: bool, node: ast.ImportFrom) -> str:
     return f"{package}.{node.module}" if node.module else package
 
 
-def _top_level_bindings(tree: ast.Module) -> dict[str, tuple[str, ast.AST]]:
+def _top_level_bindings(tree: ast.Module) -> dict[str, tuple[str, ast.stmt]]:
     """{name: (kind, node)} of a module's top-level imports, definitions and assignments."""
-    bound: dict[str, tuple[str, ast.AST]] = {}
+    bound: dict[str, tuple[str, ast.stmt]] = {}
     for node in tree.body:
         if isinstance(node, ast.Import | ast.ImportFrom):
             for alias in node.names:

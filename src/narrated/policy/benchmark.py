@@ -25,6 +25,7 @@ from rich.console import Console
 from rich.table import Table
 
 from narrated.config.benchmark_policies import Config
+from narrated.config.choices import ObsMode, RewardKind
 from narrated.errors import BenchmarkError, ConfigError
 from narrated.executors import Resources, check_executor, make_executor
 from narrated.policy import table2b
@@ -168,9 +169,14 @@ def _measure_relations(config: Config, on_run) -> list:
                            gpus_per_run=config.gpus_per_run)
 
 
-def _jobs(config: Config) -> list[tuple[str, str, bool, int]]:
+#: One Table 2 run: (observation, reward, shaped, seed).
+Job = tuple[ObsMode, RewardKind, bool, int]
+
+
+def _jobs(config: Config) -> list[Job]:
     """(obs, reward, shaped, seed) of every run, the long RGB runs first so that the workers finish together."""
-    jobs = [(obs, reward, True, seed) for obs in config.obs for reward in config.rewards for seed in config.seeds]
+    jobs: list[Job] = [(obs, reward, True, seed) for obs in config.obs for reward in config.rewards
+                       for seed in config.seeds]
     if config.ablation:
         jobs += [("object", "oracle", False, seed) for seed in config.seeds[: config.ablation_seeds or None]]
     jobs.sort(key=lambda job: job[0] != "rgb")
@@ -220,7 +226,7 @@ def _run_job(args) -> PolicyRun | str:
         return traceback.format_exc()
 
 
-def train_and_evaluate(config: Config, job: tuple[str, str, bool, int]) -> PolicyRun:
+def train_and_evaluate(config: Config, job: Job) -> PolicyRun:
     """Train one (network, reward, shaped, seed) run of Table 2 and evaluate it on seen and unseen objects."""
     obs, reward, shaped, seed = job
     torch.set_num_threads(1)
@@ -239,7 +245,8 @@ def train_and_evaluate(config: Config, job: tuple[str, str, bool, int]) -> Polic
     success = evaluate_in(load_policy(result.policy_dir).act, obs, config.test_episodes)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
     return PolicyRun(obs, reward, shaped, seed, steps, success["seen"], success["unseen"], result.wall_s, peak,
-                     tuple(tuple(point) for point in result.curve or ()), str(result.policy_dir))
+                     tuple((int(episodes), float(success)) for episodes, success in result.curve or ()),
+                     str(result.policy_dir))
 
 
 def table_rows(runs: list[PolicyRun]) -> list[list[str]]:

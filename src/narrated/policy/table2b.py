@@ -14,6 +14,7 @@ from __future__ import annotations
 import csv
 import time
 import traceback
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -21,8 +22,9 @@ import numpy as np
 import torch
 from stable_baselines3.common.callbacks import BaseCallback
 
+from narrated.config.choices import Device, ObsMode, RewardKind
 from narrated.errors import BenchmarkError
-from narrated.executors import Resources, make_executor
+from narrated.executors import ExecutorKind, Resources, make_executor
 from narrated.goals import RELATIONS
 from narrated.policy.checkpoint import load_policy
 from narrated.policy.envs.place import EPISODE_STEPS
@@ -62,12 +64,13 @@ class RelationRun:
     policy_dir: str = ""
 
 
-def device(gpus_per_run: float) -> str:
+def device(gpus_per_run: float) -> Device:
     """The torch device of a run that Ray gave `gpus_per_run` GPUs: "cuda" with a GPU (or a share), else "cpu"."""
     return "cuda" if gpus_per_run > 0 else "cpu"
 
 
-def train_relations(reward: str, seed: int, timesteps: int, output: Path, test_episodes: int, obs: str = "object",
+def train_relations(reward: RewardKind, seed: int, timesteps: int, output: Path, test_episodes: int,
+                    obs: ObsMode = "object",
                     curve_every: int = 0, curve_episodes: int = 30, specialist: bool = False,
                     detector: str | None = None, **train_overrides) -> RelationRun:
     """Train and evaluate one run: the six-relation policy, or with `specialist` the "in" task's.
@@ -126,9 +129,10 @@ def _run_job(args) -> RelationRun | str:
         return traceback.format_exc()
 
 
-def run_table(rewards, seeds, timesteps: int, specialist_timesteps: int, output: Path, test_episodes: int,
-              curve_every: int, curve_episodes: int, workers: int, specialist: bool = True, obs: str = "object",
-              on_run=None, executor: str = "local", ray_address: str | None = None, gpus_per_run: float = 0.0,
+def run_table(rewards: Sequence[RewardKind], seeds: Sequence[int], timesteps: int, specialist_timesteps: int,
+              output: Path, test_episodes: int, curve_every: int, curve_episodes: int, workers: int,
+              specialist: bool = True, obs: ObsMode = "object", on_run: Callable[[float], None] | None = None,
+              executor: ExecutorKind = "local", ray_address: str | None = None, gpus_per_run: float = 0.0,
               **train_overrides) -> list[RelationRun]:
     """All of Table 2b's runs (in `workers` processes, or Ray tasks with ``executor="ray"``); prints and writes
     the table. Failed runs raise at the end."""
