@@ -60,7 +60,7 @@ relax; wait; talk; chat chatting chatted; smile; laugh; sing sang sung; eat ate 
 climb; dance; pose; kneel knelt; lounge; nap napping napped; graze; roam; perform; stroll; hike; hug hugging hugged;
 kiss; feed fed; gaze; stare; sunbathe; splash; dig digging dug; prepare; serve; admire; enjoy; travel; drive drove
 driven; spread; stretch; peek; peer; glance; await; greet; listen; speak spoke spoken; pause; linger; huddle;
-cuddle; lick; chew; bite bit bitten; sniff; lit
+cuddle; lick; chew; bite bit bitten; sniff; lit; tread trod trodden; seat
 """
 _VERB_BASES = [entry.split() for entry in _VERB_TABLE.replace("\n", " ").split(";") if entry.strip()]
 
@@ -90,7 +90,7 @@ DISFLUENCIES: frozenset[str] = _words("um umm uh uhh uhm er erm ah hmm mm mhm")
 ADVERBS: frozenset[str] = _words(
     "okay ok so alright well yeah yes and then next now finally first firstly lastly also just again please "
     "gently carefully slowly quickly simply really actually basically sure not already still once all way "
-    "possibly probably maybe perhaps "
+    "possibly probably maybe perhaps anywhere somewhere everywhere alone together "
     "quietly safely firmly nicely properly loosely tightly securely upright partly partially slightly "
     "diagonally vertically horizontally directly immediately "
     "exactly directly neatly softly lightly right to up down away back about but or nor if when while after "
@@ -193,11 +193,11 @@ PERSON_NOUNS: frozenset[str] = _words(
 #: "on display".
 NON_OBJECT_NOUNS: frozenset[str] = _words(
     "day days evening night morning afternoon manner direction directions display action way time distance "
-    "background foreground half angle line row"
+    "background foreground half angle line row midair conversation"
 )
 
-#: Telephones: a person "on the phone" is calling, not standing on it.
-PHONES: frozenset[str] = _words("phone phones cellphone telephone cell")
+#: Telephones and microphones: a person "on the phone" is calling, "into a microphone" singing.
+PHONES: frozenset[str] = _words("phone phones cellphone cellphones telephone cell microphone microphones mic")
 
 #: Clothes: a person "in an orange shirt" wears it.
 CLOTHES: frozenset[str] = _words(

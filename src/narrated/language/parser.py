@@ -307,6 +307,9 @@ def _first_noun_phrase(
                 or following in lexicon.PRONOUNS
             )
             last = words[end - 1]
+            if all(w in lexicon.NUMBERS or w.isdigit() for w in words[i:end]):
+                i = end  # "there are two on the table", "two of them": a number standing for things
+                continue
             framing = last in lexicon.FRAMING_NOUNS and not strict
             if last in lexicon.ABSTRACT_NOUNS or framing or (unknown_verb and not strict):
                 i = end
@@ -330,6 +333,7 @@ class _Reading:
     match: RelationMatch
     obj: tuple[int, int]
     confidence: float = 1.0
+    scene: bool = False  # a relation of something the subject is "with" ("a cat with a mouse in its mouth")
 
 
 def _parse_rule(sentence: str) -> list[ParsedGoal]:
@@ -394,11 +398,11 @@ def _goal_readings(text: _Words, readings: list[_Reading]) -> list[_Reading]:
     kinds = [_background(text, reading) for reading in readings]
     goals = [reading for reading, kind in zip(readings, kinds, strict=True) if kind is None]
     if not goals:
-        goals = [
-            replace(reading, confidence=reading.confidence * 0.8)
-            for reading, kind in zip(readings, kinds, strict=True)
-            if kind == "source"
-        ]
+        sources = [reading for reading, kind in zip(readings, kinds, strict=True) if kind == "source"]
+        # The subject's own description before a relation of what it is "with" ("a dog with a stick in its
+        # mouth sitting on the porch" → dog on porch).
+        sources = [r for r in sources if not r.scene] or sources
+        goals = [replace(reading, confidence=reading.confidence * 0.8) for reading in sources]
     if not goals:
         return []
     goals = _moved_on(text, goals)
@@ -466,12 +470,16 @@ def _names_objects(text: _Words, reading: _Reading) -> bool:
     if object_head == "other" and words[reading.obj[0] - 1] == "each":
         return False  # "stack blocks on top of each other"
     placed = words[reading.obj[0] : reading.obj[1] - 1]
+    person = bool(wearer & lexicon.PERSON_NOUNS)
+    if reading.match.relation == "in" and person and (
+        object_head in lexicon.CLOTHES or all(w in lexicon.COLOURS or w == "and" for w in placed + [object_head])
+    ):
+        return False  # a person "in an orange shirt", "in a white halter top", "dressed in black and brown"
     if object_head in lexicon.REGION_NOUNS and reading.match.relation in ("on", "in"):
         # "on the far edge", "in the back corner": a place with no object named; but "the stove top"
         return not all(w in lexicon.POSITION_WORDS or w in {"near", "hand"} for w in placed)
-    if reading.match.relation == "on" and object_head in lexicon.PHONES and wearer & lexicon.PERSON_NOUNS:
-        return False  # "a man talking on the phone"
-    return not (reading.match.relation == "in" and object_head in lexicon.CLOTHES and wearer & lexicon.PERSON_NOUNS)
+    # "a man talking on the phone", "a woman singing into a microphone"
+    return not (reading.match.relation in ("on", "in") and object_head in lexicon.PHONES and person)
 
 
 def _is_negated(text: _Words, reading: _Reading) -> bool:
@@ -521,7 +529,7 @@ def _subject_relation_object(text: _Words, match: RelationMatch, following: int)
         return [_Reading(after, match, obj, confidence * 0.9)]
     held = _held_with(text, match, obj)
     if held is not None:
-        return [_Reading(held, match, obj, confidence * 0.9)]  # "a cat with a mouse in its mouth": a scene
+        return [_Reading(held, match, obj, confidence * 0.9, scene=True)]  # "a cat with a mouse in its mouth"
     subjects = _coordinated(text, subject[:2], match.start)
     # Other noun phrases between the subject and its relation make the subject a guess ("couple with odd
     # expressions with object in their mouths").
@@ -719,6 +727,8 @@ def _background(text: _Words, reading: _Reading) -> str | None:
     "the red block lying on the table").
     """
     match = reading.match
+    if reading.scene:
+        return "source"  # the goal only when the subject has no relation of its own
     if _clause_verb_is_elsewhere(text, match):
         return "elsewhere"
     before = match.start - 1
