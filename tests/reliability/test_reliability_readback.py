@@ -271,6 +271,10 @@ def _binary(path):
     path.write_bytes(b"\xff\xfe\x00garbage")
 
 
+def _files_not_a_list(path):
+    path.write_text(json.dumps(json.loads(path.read_text()) | {"files": "made.txt"}))
+
+
 @pytest.mark.parametrize(("damage", "said"), [
     (_truncate, "cannot be read (JSONDecodeError"),
     (_as_list, "it holds a JSON list, not an object"),
@@ -280,7 +284,9 @@ def _binary(path):
     (_other_results, "its results are not those of the stage"),
     (_file_gone, "it names $OUT/made/made.txt, which is gone"),
     (_binary, "cannot be read (UnicodeDecodeError"),
-], ids=["truncated", "list", "no-results", "nan-wall", "negative-wall", "other-results", "file-gone", "binary"])
+    (_files_not_a_list, "its files are not a list of paths"),
+], ids=["truncated", "list", "no-results", "nan-wall", "negative-wall", "other-results", "file-gone", "binary",
+        "files-garbage"])
 def test_a_damaged_stage_record_is_rebuilt_with_a_note(damage, said, tmp_path, capsys):
     from narrated.report.stages import run_pipeline
 

@@ -172,8 +172,9 @@ def _run_stage(stage: Stage, key: str, folder: Path, inputs: dict[str, Any], anc
     remaining[stage.name] = 0.0
     advance(1.0)
     to_placeholder = dict.fromkeys(anchors, PLACEHOLDER)
+    stored = _relocate(_settings(results), to_placeholder)
     record = {"key": key, "wall_s": wall, "params": _relocate(_settings(stage.params), to_placeholder),
-              "results": _relocate(_settings(results), to_placeholder)}
+              "results": stored, "files": _named_files(stored, anchors[0])}
     with atomic_path(folder / "stage.json") as tmp:  # a stage with it has finished
         tmp.write_text(json.dumps(record, indent=2, sort_keys=True, default=str), encoding="utf-8")
     return StageResult(stage.name, key, wall, results, False, folder)
@@ -212,7 +213,8 @@ def finished_stage(stage: Stage, key: str, folder: Path, anchor: str) -> StageRe
 
     What is read back is checked before it is used: a record that does not parse as a JSON object, lacks its
     key, a finite wall time or its results, whose results do not rebuild as the stage's `Stage.result_type`, or
-    that names a file of the output folder (``$OUT/...``) that is gone, is damaged: a note says which and why,
+    one of whose ``files`` is gone (the paths under the output folder that its results named and that existed
+    when it finished), is damaged: a note says which and why,
     and the stage runs again (never a traceback, never taken as finished). A record of another key (other
     settings or code) is out of date, not damaged: the stage runs again without a note.
     """
@@ -230,7 +232,7 @@ def finished_stage(stage: Stage, key: str, folder: Path, anchor: str) -> StageRe
     except TypeError as error:  # results that are not the stage's result type's fields
         problem = f"its results are not those of the stage ({error})"
     if problem is None:
-        problem = _missing_file(record["results"], anchor)
+        problem = _missing_file(record.get("files", []), anchor)
     if problem is not None:
         print(f"note: {path} is damaged: {' '.join(problem.split())}; running stage {stage.name} again", flush=True)
         return None
@@ -251,11 +253,18 @@ def _record_problem(record: Any) -> str | None:
     return None
 
 
-def _missing_file(results: Any, anchor: str) -> str | None:
-    """The first path in stored results that names a file of the output folder which is gone, said as a problem."""
-    if isinstance(results, str):
-        if results.startswith(PLACEHOLDER + os.sep) and not Path(anchor + results[len(PLACEHOLDER):]).exists():
-            return f"it names {results}, which is gone"
-        return None
-    values = results.values() if isinstance(results, dict) else results if isinstance(results, list) else ()
-    return next((problem for value in values if (problem := _missing_file(value, anchor)) is not None), None)
+def _named_files(stored: Any, anchor: str) -> list[str]:
+    """The ``$OUT/...`` paths in stored results that exist now (for ``stage.json``'s ``files``)."""
+    if isinstance(stored, str):
+        inside = stored.startswith(PLACEHOLDER + os.sep)
+        return [stored] if inside and Path(anchor + stored[len(PLACEHOLDER):]).exists() else []
+    values = stored.values() if isinstance(stored, dict) else stored if isinstance(stored, list) else ()
+    return list(dict.fromkeys(path for value in values for path in _named_files(value, anchor)))
+
+
+def _missing_file(files: Any, anchor: str) -> str | None:
+    """The first of a record's ``files`` that is gone, said as a problem (None: all there)."""
+    if not isinstance(files, list) or not all(isinstance(path, str) for path in files):
+        return f"its files are not a list of paths ({files!r:.80})"
+    gone = next((path for path in files if not Path(anchor + path[len(PLACEHOLDER):]).exists()), None)
+    return None if gone is None else f"it names {gone}, which is gone"
