@@ -15,7 +15,7 @@ Public sets (`tests/language/data/public/`, sentences copied verbatim from COCO 
 ALFRED, annotated by the rule in its README): head noun + relation of every goal `parse_all` returns, or a
 refusal where no goal is expected; *mislabelled goals* counts the returned goals that are not expected, and
 *mislabelled sure goals* those of confidence at least `UNSURE` (what `narrated ingest` keeps).
-`public_held_out`, `public_fresh` and `public_fresh2` (BridgeData V2) and `public_fresh3` / `public_fresh4`
+`public_held_out`, `public_fresh` and `public_fresh2` (BridgeData V2) and `public_fresh3` / `4` / `5`
 (Flickr30k captions, TEACh dialogue, Language-Table narration) are the sets never tuned on (see the README
 for which parser each was first scored with); the sets of several sources are also scored per source.
 
@@ -52,7 +52,7 @@ DATA = Path(__file__).resolve().parents[1] / "tests" / "language" / "data"
 FIXTURE = DATA / "parser_fixture.jsonl"
 REAL_STYLE = {name: DATA / "real_style" / f"{name}.txt" for name in ("tuning", "held_out", "fresh", "fresh2")}
 #: Sentences copied from public datasets (`tests/language/data/public/README.md`).
-PUBLIC_SETS = ("tuning", "held_out", "fresh", "fresh2", "fresh3", "fresh4")
+PUBLIC_SETS = ("tuning", "held_out", "fresh", "fresh2", "fresh3", "fresh4", "fresh5")
 PUBLIC = {f"public_{name}": DATA / "public" / f"{name}.txt" for name in PUBLIC_SETS}
 #: Words before "of" that name a quantity or a framing, so the head is after "of" ("a couple of horses").
 QUANTITY_WORDS = frozenset(

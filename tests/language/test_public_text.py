@@ -187,7 +187,7 @@ def test_demonstration_goals_refuse_guesses_and_one_object_in_two_places():
         demonstration_goals("place the tea pot on the middle shelf, to the left of the glass container")
 
 
-@pytest.mark.parametrize("name", ["tuning", "held_out", "fresh", "fresh2", "fresh3", "fresh4"])
+@pytest.mark.parametrize("name", ["tuning", "held_out", "fresh", "fresh2", "fresh3", "fresh4", "fresh5"])
 def test_public_sets_are_well_formed_and_cite_a_source(name):
     lines = [line for line in (PUBLIC / f"{name}.txt").read_text(encoding="utf-8").splitlines() if line.strip()]
     assert len(lines) >= (150 if name != "fresh2" else 90)
