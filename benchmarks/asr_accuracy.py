@@ -21,7 +21,7 @@ Measured:
 * With ``--drop``, utterances whose goal is uncertain (`narrated.demos.asr_goals.judge`: unparseable,
   naming no known object, or a word heard with probability below ``--min-probability``) are dropped:
   the fraction dropped, and the goal accuracy over the utterances kept: precision (right goals of those
-  kept) and recall (right goals kept, of all utterances with a goal). With ``--recover`` an uncertain
+  kept) and recall (right goals kept, of all utterances with a goal). Unless ``--no-recover``, an uncertain
   utterance is first read again (`narrated.demos.asr_goals.recover`: its audio alone, the object names and
   relation phrases in the prompt, the beam's 5 best readings) and dropped only if no reading is sure; an
   utterance in which two narrations ran together is first cut in two (`split_narrations`).
@@ -34,7 +34,7 @@ Usage::
 
     python benchmarks/asr_accuracy.py [--scripts 6] [--utterances 10] [--model bundled]
         [--prompt none|default|catalogue] [--no-vad] [--hints] [--correct]
-        [--drop [--min-probability P] [--recover]] [--seed S]
+        [--drop [--min-probability P] [--no-recover]] [--seed S]
 """
 
 from __future__ import annotations
@@ -129,6 +129,7 @@ def recognise(wav: Path, duration: float, args: argparse.Namespace) -> tuple[lis
     hotwords = hotwords if args.hotwords else None
     options = {"cpu_threads": args.threads, "initial_prompt": prompt, "vad": not args.no_vad, "hotwords": hotwords}
     heard = transcribe_heard(wav, model=args.model, pause=args.pause, **options)
+    args.recover = args.recover and args.drop  # the second reading is part of dropping uncertain goals
     if args.recover:  # two narrations run together are cut in two first
         heard = split_narrations(heard)
     scored = [(cue, [w.probability for w in words]) for cue, words in heard]
@@ -210,8 +211,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--hotwords", action="store_true", help="with --hints: also faster-whisper hot words (slow)")
     parser.add_argument("--correct", action="store_true", help="repair recognised text against the lexicon")
     parser.add_argument("--drop", action="store_true", help="drop utterances whose goal is uncertain")
-    parser.add_argument("--recover", action="store_true",
-                        help="with --drop: read each uncertain utterance again (asr_goals.recover) before dropping it")
+    parser.add_argument("--no-recover", dest="recover", action="store_false",
+                        help="with --drop: drop uncertain utterances without reading them again (asr_goals.recover), "
+                             "as ingest did before issue 23's second pass")
     parser.add_argument("--min-probability", type=float, default=DEFAULT_MIN_PROBABILITY,
                         help="with --drop: lowest word probability of a kept utterance")
     parser.add_argument("--seed", type=int, default=0)
