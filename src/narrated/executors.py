@@ -25,7 +25,7 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal, Protocol, get_args
 
-from narrated.errors import ConfigError
+from narrated.errors import ConfigError, NarratedError
 
 #: Where work runs: a local process pool, or Ray tasks.
 ExecutorKind = Literal["local", "ray"]
@@ -184,10 +184,22 @@ class RayExecutor:
             done, _ = ray.wait(list(pending), num_returns=1)
             ref = done[0]
             index = pending.pop(ref)
-            yield index, ray.get(ref)
+            yield index, _result(ray, ref)
             for next_index, item in queue:
                 pending[task.remote(item)] = next_index
                 break
+
+
+def _result(ray, ref):
+    """``ray.get(ref)``, a user-facing error of the task (a `NarratedError` such as a dying store's, an `OSError` such
+    as a full disk) raised as itself rather than as Ray's wrapper, whose message holds the remote traceback."""
+    try:
+        return ray.get(ref)
+    except ray.exceptions.RayTaskError as error:
+        cause = getattr(error, "cause", None)
+        if isinstance(cause, (NarratedError, OSError)):
+            raise cause from None
+        raise
 
 
 def _import_ray():

@@ -300,3 +300,17 @@ def test_a_summary_line_is_masked(cli, monkeypatch):
     if outcome.code == 0:  # the store is opened by generate_dataset, stubbed here: only the summary is printed
         assert "sftp://***@127.0.0.1:1/ds" in outcome.out
     _no_secret(outcome)
+
+
+@pytest.mark.slow
+def test_a_user_error_in_a_ray_task_is_raised_as_itself():
+    ray = pytest.importorskip("ray")
+    from narrated.errors import ConfigError
+    from narrated.executors import RayExecutor
+    from narrated.storage import parse_options  # importable on a Ray worker; raises a NarratedError for bad JSON
+
+    with RayExecutor(None, workers=1) as executor, pytest.raises(ConfigError) as caught:
+        list(executor.map(parse_options, ["{}", "{not json"]))
+    assert type(caught.value) is ConfigError and "\n" not in str(caught.value)  # not Ray's wrapper, its traceback
+    assert str(caught.value).startswith("--storage-options is not JSON")
+    assert not ray.is_initialized()
