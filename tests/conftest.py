@@ -2,9 +2,17 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
+
+# Under pytest-xdist (the README's `pytest -n 2`) each worker is one process of N on N cores: one torch / OpenMP
+# thread each (set before torch is first imported; the commands they start inherit it), so the workers do not
+# fight over the cores. Tests never assert a number that depends on the thread count.
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    for _variable in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(_variable, "1")
 
 
 @pytest.fixture(scope="session")

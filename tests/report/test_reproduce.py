@@ -100,3 +100,17 @@ def test_policy_stages_run_the_benchmark_with_the_stage_folder_detector_and_exec
     # the executor is how the runs are placed, not what they make: it is not part of a stage's key
     local = {stage.name: stage for stage in reproduce.build_stages(reproduce.Config(out=tmp_path))}
     assert local["policies"].params == stages["policies"].params
+
+
+def test_stage_lines_report_each_stage_once(capsys):
+    stages = reproduce.build_stages(reproduce.Config(out=Path("unused")), tiny_budget())
+    with reproduce._StageLines(stages) as lines:
+        lines.on_progress("data", 0.0, 100.0)
+        lines.on_progress("data", 1.0, 90.0)  # the stage's own last step ...
+        lines.on_progress("data", 1.0, 90.0)  # ... and the pipeline's
+        lines.on_progress("rewards", 1.0, 80.0)  # cached
+        lines.on_progress("figures", 0.0, 70.0)
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith("[narrated] reproduce: 7 stages (data, rewards, figures")
+    assert [line.split(": ")[1].split(",")[0] for line in out[1:]] == ["0%", "100%", "cached", "0%", "0%"]
+    assert out[-1].startswith("[narrated] stage 3/7 figures: 0%, done in")  # closed at the end of the run

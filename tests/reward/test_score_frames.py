@@ -16,6 +16,7 @@ from narrated.cli import main
 from narrated.demos.dataset import NVDDataset
 from narrated.demos.segment import segment
 from narrated.detect import detections_from_boxes, match_goal, matcher_for_dataset
+from narrated.progressbar import PREFIX as PROGRESS_PREFIX
 from narrated.reward.detector import RewardDetector
 from narrated.reward.frames import Config, score_frames
 from narrated.reward.frames.score import PROGRESS_COLUMN, PROGRESS_NAME, TABLE_NAME
@@ -153,7 +154,9 @@ def test_a_checkpoint_without_progress_head_says_so_once(tiny_dataset_factory, t
     assert not RewardDetector.load(tiny_checkpoint).has_progress
     main(["score-frames", "--data", str(tiny_dataset_factory()), "--out", str(tmp_path / "o"),
           "--checkpoint", str(tiny_checkpoint)])
-    printed = capsys.readouterr().out
+    # Standard output is not a terminal under pytest: the episodes' progress lines come first (narrated.progressbar).
+    printed = "".join(line for line in capsys.readouterr().out.splitlines(keepends=True)
+                      if not line.startswith(PROGRESS_PREFIX))
     assert printed.count("no progress head") == 1 and printed.startswith(f"wrote {tmp_path / 'o'}")
     table = pq.read_table(tmp_path / "o" / TABLE_NAME)
     assert table["progress"].null_count == table.num_rows and table["score"].null_count < table.num_rows

@@ -53,6 +53,7 @@ def _kill_first_task(psutil, killed: list[int], deadline: float) -> None:
         time.sleep(0.05)
 
 
+@pytest.mark.slow  # kills Ray workers and waits for the retries: 56 s at a load of ~19
 def test_killed_ray_worker_is_retried_and_each_video_lands_once(local_ray, local_reference, tmp_path):
     psutil = pytest.importorskip("psutil")
     out = tmp_path / "killed"
@@ -125,6 +126,7 @@ with RayExecutor(workers=2) as executor:
 """
 
 
+@pytest.mark.slow  # starts a second Ray cluster of its own (fake GPUs): 65 s at a load of ~19
 def test_ray_tasks_get_the_gpus_they_ask_for(tmp_path):
     """Each task with ``Resources(gpus=1)`` is given one GPU of its own (a local Ray declared with 2 GPUs, in a
     process of its own: ~12 s)."""

@@ -132,8 +132,12 @@ class _StageLines:
         self.count = len(stages)
         self.position = {s.name: index + 1 for index, s in enumerate(stages)}
         self.current: tuple[str, PlainProgress] | None = None
+        self.finished: set[str] = set()
 
     def __enter__(self) -> _StageLines:
+        # Before the first stage's line: its cache key (the code it reaches) takes a moment to compute.
+        print(f"{PREFIX} reproduce: {self.count} stages ({', '.join(self.position)}); checking which are cached",
+              flush=True)
         return self
 
     def __exit__(self, kind: type | None, *exc: object) -> None:
@@ -142,6 +146,8 @@ class _StageLines:
             self.current = None
 
     def on_progress(self, name: str, fraction: float, left: float) -> None:
+        if name in self.finished:  # a stage that reported 1.0 itself is reported done once more by the pipeline
+            return
         if self.current is not None and self.current[0] != name:
             self.current[1].close()
             self.current = None
@@ -149,6 +155,7 @@ class _StageLines:
             desc, note = f"stage {self.position[name]}/{self.count} {name}", f"about {duration(left)} left in all"
             if fraction >= 1.0:  # a cached stage reports only that it is done
                 print(f"{PREFIX} {desc}: cached, {note}", flush=True)
+                self.finished.add(name)
                 return
             self.current = (name, PlainProgress(total=1.0, desc=desc, unit="%", expected_s=self.estimates[name],
                                                 note=note))
@@ -156,6 +163,7 @@ class _StageLines:
         if fraction >= 1.0:
             self.current[1].close()
             self.current = None
+            self.finished.add(name)
 
 
 @dataclass(frozen=True)
