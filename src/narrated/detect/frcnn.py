@@ -94,5 +94,6 @@ class FasterRCNNDetector:
         for box, label, score in zip(output["boxes"].tolist(), output["labels"].tolist(), output["scores"].tolist(),
                                      strict=True):
             if score >= self.min_score:
-                found.append(Detection(self.categories[label], tuple(float(v) for v in box), float(score)))
+                x1, y1, x2, y2 = (float(v) for v in box)
+                found.append(Detection(self.categories[label], (x1, y1, x2, y2), float(score)))
         return found

@@ -101,8 +101,8 @@ def pick_boxes(phrases: Sequence[str], scores: np.ndarray, corners: np.ndarray, 
         if keep.size == 0:
             continue
         for i in nms(corners[keep], best[keep], nms_iou)[:per_query]:
-            box = tuple(float(v) for v in corners[keep[i]])
-            found.append(Detection(phrase, box, float(best[keep[i]])))
+            x1, y1, x2, y2 = (float(v) for v in corners[keep[i]])
+            found.append(Detection(phrase, (x1, y1, x2, y2), float(best[keep[i]])))
     return found
 
 

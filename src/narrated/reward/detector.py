@@ -319,7 +319,7 @@ def _check_view(view: Any, sentence: Any) -> None:
 
 
 @functools.lru_cache(maxsize=1024)
-def _parse_cached(sentence: str, backend: str) -> Goal:
+def _parse_cached(sentence: str, backend: ParserBackend) -> Goal:
     from narrated.language import parse_goal
 
     return parse_goal(sentence, backend)

@@ -68,9 +68,9 @@ def write_outputs(out: Path, rows: list[dict], sweep: list[dict], config, elapse
     if sweep:
         keys = ["bias", "seed", *[r for r in RELATIONS if r in sweep[0]], "avg"]
         with atomic_path(out / "bias_sweep.csv") as tmp, open(tmp, "w", newline="") as handle:
-            writer = csv.DictWriter(handle, fieldnames=keys, extrasaction="ignore")
-            writer.writeheader()
-            writer.writerows(sweep)
+            sweep_writer = csv.DictWriter(handle, fieldnames=keys, extrasaction="ignore")
+            sweep_writer.writeheader()
+            sweep_writer.writerows(sweep)
     config_record = {k: str(v) if isinstance(v, Path) else v for k, v in vars(config).items()}
     write_json(out / "summary.json", {"config": config_record, "wall_seconds": elapsed, "rows": rows,
                                       "bias_sweep": sweep})
