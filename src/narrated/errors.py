@@ -234,8 +234,9 @@ MASK = "***"
 #: (``aws_secret_access_key``, ``X-Amz-Signature``, ``client_secret``, ``sas_token``, ``password``).
 SECRET_WORDS = {"secret", "password", "passwd", "pwd", "token", "signature", "sig", "credential", "credentials",
                 "sas", "apikey", "auth", "authorization"}
-#: First words of names ending in ``key`` / ``id`` that are credentials (``key`` alone, ``access_key``,
-#: ``aws_access_key_id``, ``account_key``, ``private_key_id``); ``video_key`` is not one.
+#: First words of names ending in ``key`` / ``id`` that are credentials (``access_key``, ``aws_access_key_id``,
+#: ``account_key``, ``private_key_id``); ``video_key`` is not one, nor ``key`` alone (a stage record's cache key),
+#: though storage options' ``key`` is (`remember_secrets`).
 _KEY_OWNERS = {"access", "secret", "api", "account", "private", "aws", "client", "storage"}
 _USERINFO = re.compile(r"(?P<scheme>\b[A-Za-z][A-Za-z0-9+.-]*://)(?P<user>[^@\s\"']+)@")
 _QUERY = re.compile(r"(?P<name>[?&;](?P<key>[A-Za-z0-9_.-]+)=)(?P<value>[^&;#\s\"']+)")
@@ -252,8 +253,8 @@ def is_secret_name(name: str) -> bool:
     words = [w.lower() for w in re.split(r"[_.\-\s]+|(?<=[a-z])(?=[A-Z])", name) if w]
     if not words:
         return False
-    return (bool(SECRET_WORDS & set(words)) or words == ["key"]
-            or (len(words) > 1 and words[-1] in ("key", "id") and words[0] in _KEY_OWNERS))
+    return bool(SECRET_WORDS & set(words)) or (len(words) > 1 and words[-1] in ("key", "id")
+                                                and words[0] in _KEY_OWNERS)
 
 
 def remember_secrets(options: Any) -> None:
@@ -261,7 +262,8 @@ def remember_secrets(options: Any) -> None:
     masks them wherever they show up (an error message quoting a request, a traceback)."""
     if isinstance(options, Mapping):
         for name, value in options.items():
-            if isinstance(value, str) and is_secret_name(str(name)) and len(value) >= 4:
+            # "key" is s3fs's access key id: a secret among storage options, a plain word in other records
+            if isinstance(value, str) and (is_secret_name(str(name)) or str(name) == "key") and len(value) >= 4:
                 _KNOWN.add(value)
             else:
                 remember_secrets(value)

@@ -236,10 +236,11 @@ MASKED = {
     "presigned": (f"https://b.s3.amazonaws.com/k?X-Amz-Credential={KEY}&X-Amz-Signature=abc123&x-id=GetObject",
                   "https://b.s3.amazonaws.com/k?X-Amz-Credential=***&X-Amz-Signature=***&x-id=GetObject"),
     "sas": ("az://c/d?sv=2022&sig=Zm9vYmFy&se=2030", "az://c/d?sv=2022&sig=***&se=2030"),
-    "json-options": (json.dumps({"key": KEY, "secret": SECRET, "token": "tok12345",
+    "json-options": (json.dumps({"aws_access_key_id": KEY, "secret": SECRET, "token": "tok12345",
                                  "client_kwargs": {"endpoint_url": "http://h:9000", "region_name": "eu"}}),
-                     json.dumps({"key": "***", "secret": "***", "token": "***",
+                     json.dumps({"aws_access_key_id": "***", "secret": "***", "token": "***",
                                  "client_kwargs": {"endpoint_url": "http://h:9000", "region_name": "eu"}})),
+    "a-cache-key-is-no-secret": ('{"key": "3f2a9c", "wall_s": 1.5}', '{"key": "3f2a9c", "wall_s": 1.5}'),
     "dict-repr": (repr({"aws_secret_access_key": SECRET, "video_key": "camera"}),
                   repr({"aws_secret_access_key": "***", "video_key": "camera"})),
     "no-secret": ("s3://bucket/ds/meta/info.json: not JSON", "s3://bucket/ds/meta/info.json: not JSON"),
@@ -259,7 +260,8 @@ def test_secret_values_of_options_and_the_environment_are_masked_anywhere(monkey
     from narrated.errors import mask_secrets
     from narrated.storage import parse_options
 
-    parse_options(json.dumps({"client_kwargs": {"aws_session_token": "IQoJb3JpZ2luX2VjEXAMPLE"}}))
+    parse_options(json.dumps({"key": KEY, "client_kwargs": {"aws_session_token": "IQoJb3JpZ2luX2VjEXAMPLE"}}))
+    assert mask_secrets(json.dumps({"key": KEY})) == '{"key": "***"}'  # s3fs's key id, once given as an option
     monkeypatch.setenv("AWS_SECRET_ACCESS_KEY", "envsecret-1234")
     assert mask_secrets("botocore: signed with IQoJb3JpZ2luX2VjEXAMPLE and envsecret-1234") == \
         "botocore: signed with *** and ***"
