@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from narrated.atomic import atomic_path
 from narrated.config.choices import GoalEncoding, ObsMode, Task
 from narrated.errors import NarratedError, non_finite_tensor, size_problem
 
@@ -93,8 +94,6 @@ def save_policy(model, directory: str | Path, obs_mode: ObsMode, config: dict, t
     from safetensors.torch import save_file
 
     from narrated import __version__
-    from narrated.atomic import atomic_path
-
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     state = {k: v.detach().cpu().contiguous() for k, v in model.q_net.state_dict().items()}

@@ -6,6 +6,7 @@ import csv
 import json
 from pathlib import Path
 
+from narrated.atomic import atomic_path, write_json
 from narrated.goals import RELATIONS
 from narrated.reward.evaluation import PAPER_TABLE1
 
@@ -57,8 +58,6 @@ def print_tables(rows: list[dict], sweep: list[dict], config, elapsed: float) ->
 
 def write_outputs(out: Path, rows: list[dict], sweep: list[dict], config, elapsed: float) -> None:
     """table.csv (long format), bias_sweep.csv, summary.json and table1.png."""
-    from narrated.atomic import atomic_path, write_json
-
     with atomic_path(out / "table.csv") as tmp, open(tmp, "w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(["model", "split", "relation", "mean", "std", "per_seed"])
@@ -106,6 +105,4 @@ def _plot_table(path: Path, rows: list[dict]) -> None:
 
 
 def _atomic_png(path: Path):
-    from narrated.atomic import atomic_path
-
     return atomic_path(path)

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from narrated.atomic import atomic_path
 from narrated.goals import RELATIONS
 from narrated.sim.assets import AssetSpec, catalogue
 from narrated.sim.placement import ON_SPREAD, beside_xy, into_xy, over_top_xy, within
@@ -80,8 +81,6 @@ class BoxExamples:
 
     def save(self, path: str | Path) -> None:
         """Write to an ``.npz`` file (strings as unicode arrays: loadable without pickle)."""
-        from narrated.atomic import atomic_path
-
         with atomic_path(path) as tmp, open(tmp, "wb") as handle:
             np.savez_compressed(
                 handle,
