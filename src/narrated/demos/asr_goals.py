@@ -190,6 +190,10 @@ def goal_word_probability(text: str, probabilities: Sequence[float], objects: Se
     return min(chosen) if chosen else None
 
 
+#: A kept utterance with a goal word heard less probably than this is read again (`verify`; chosen on seed 2:
+#: 20 of 50 kept utterances, 6 of them wrong, 4 of those put right and none made wrong).
+VERIFY_BELOW = 0.5
+
 _COLOURS = ("white", "black", "red", "green", "blue", "yellow", "orange", "purple")
 
 #: Least average log probability per token of the second reading that recovers a goal, and the margin by
@@ -197,6 +201,39 @@ _COLOURS = ("white", "black", "red", "green", "blue", "yellow", "orange", "purpl
 #: on the reported seed 0; see docs/language.md).
 MIN_RECOVERY_LOGPROB = -0.45
 RECOVERY_MARGIN = 0.2
+
+
+def _second_readings(media, start: float, end: float, objects, model, alternatives: int = 5):
+    """The n best readings of an utterance's audio, primed with the scene's vocabulary, and of those the
+    (judgement, log probability) of each that names a certain, plainly parsed goal."""
+    from narrated.demos.asr import BUNDLED, transcribe_alternatives
+
+    prompt, _ = decoder_hints(objects)
+    prompt = f"{prompt} Colours: {', '.join(_COLOURS)}."
+    readings = transcribe_alternatives(media, max(0.0, start - 0.2), end + 0.3, model=model or BUNDLED,
+                                       initial_prompt=prompt, alternatives=alternatives)
+    judged = [(judge(text, (), objects), logprob) for text, logprob in readings]
+    # A second reading is itself a guess: only a plainly read goal counts (parser confidence 1).
+    return readings, [(v, lp) for v, lp in judged if v.goal is not None and v.confidence >= 1.0]
+
+
+def verify(media, start: float, end: float, first: Judgement, objects: Sequence[str] | None = None,
+           model: str | None = None) -> Judgement:
+    """A second look at a kept utterance one of whose goal words was heard improbably (below `VERIFY_BELOW`):
+    "ball" heard as "bowl" passes every lexicon check. The best reading of `recover`'s second pass replaces
+    the first when it names another goal, is sure enough (`MIN_RECOVERY_LOGPROB`) and beats the best reading
+    of the first's goal by `RECOVERY_MARGIN` / 2; otherwise the first stands."""
+    _, certain = _second_readings(media, start, end, objects, model)
+    if not certain:
+        return first
+    best, best_logprob = certain[0]
+    goal = _catalogue_goal(first.goal)
+    if _catalogue_goal(best.goal) == goal or best_logprob < MIN_RECOVERY_LOGPROB:
+        return first
+    first_logprob = next((lp for v, lp in certain if _catalogue_goal(v.goal) == goal), None)
+    if first_logprob is not None and best_logprob - first_logprob < RECOVERY_MARGIN / 2:
+        return first
+    return replace(best, recovered=True)
 
 
 def _catalogue_goal(goal) -> tuple:
@@ -224,16 +261,7 @@ def recover(media, start: float, end: float, heard: str, objects: Sequence[str] 
         objects: the scene's object names (None: the catalogue's).
         model: the recogniser (`narrated.demos.asr.resolve_model`; None: the bundled one).
     """
-    from narrated.demos.asr import BUNDLED, transcribe_alternatives
-
-    prompt, _ = decoder_hints(objects)
-    prompt = f"{prompt} Colours: {', '.join(_COLOURS)}."
-    readings = transcribe_alternatives(media, max(0.0, start - 0.2), end + 0.3, model=model or BUNDLED,
-                                       initial_prompt=prompt, alternatives=alternatives)
-    certain = [(judge(text, (), objects), logprob) for text, logprob in readings]
-    # A second reading is itself a guess: only a plainly read goal counts (parser confidence 1).
-    certain = [(verdict, logprob) for verdict, logprob in certain if verdict.goal is not None and
-               verdict.confidence >= 1.0]
+    readings, certain = _second_readings(media, start, end, objects, model, alternatives)
     if not certain:
         return Judgement(heard, None, f"no reading of {len(readings)} on a second pass names a certain goal")
     best, best_logprob = certain[0]
@@ -317,10 +345,14 @@ def judge_or_recover(media, heard, text: str, probabilities: Sequence[float] = (
         model: as `recover`.
 
     Returns:
-        The first judgement if it is certain, else the second pass's; a drop gives both reasons.
+        The first judgement if it is certain (checked by `verify` when a goal word was heard improbably),
+        else the second pass's; a drop gives both reasons.
     """
     verdict = judge(text, probabilities, objects, min_probability)
     if verdict.goal is not None:
+        lowest = goal_word_probability(text, probabilities, objects)
+        if lowest is not None and lowest < VERIFY_BELOW:
+            return verify(media, heard.start, heard.end, verdict, objects, model)
         return verdict
     second = recover(media, heard.start, heard.end, text, objects, model)
     if second.goal is not None:
