@@ -17,7 +17,7 @@ from narrated.goals import RELATIONS
 from narrated.policy.chain import plan, read_goals, report_lines, run_chain
 from narrated.policy.checkpoint import load_policy
 from narrated.policy.envs.place import PlaceObjectEnv
-from narrated.policy.envs.tasks import Task, roles
+from narrated.policy.envs.tasks import Task, refusal, roles
 from narrated.policy.rewards import load_detector
 from narrated.policy.video import record_rollout, save_rollout_video
 from narrated.seeds import TEST_SEED_START
@@ -60,6 +60,9 @@ def task_from_sentence(sentence: str, relations: tuple[str, ...] | None = None):
             raise InstructionError(f"{what}; {role}s for {goal.relation!r}: {known}")
     if subject.name == reference.name:
         raise InstructionError(f"the subject and the reference are both a {subject.name}; name two different objects")
+    reason = refusal(subject.name, goal.relation, reference.name)  # physics said no (narrated.sim.affordances)
+    if reason:
+        raise InstructionError(reason)
     return Task(subject.name, reference.name, color_in(goal.object) or reference.default_color,
                 color_in(goal.subject), relation=goal.relation)
 
