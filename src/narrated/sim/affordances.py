@@ -10,11 +10,10 @@ hold (the subject)
 ``in`` (a container)
     The subject, held upright at yaw 0 with its centre `RELEASE_HEIGHT` above the table as the envs hold
     it, is dropped over the container's floor at each of `PROBE_YAWS` of the container and each of
-    `PROBE_OFFSETS` (release points the step schedule reaches, which is within 0.94 cm of any point) and
-    settles; the rule of `narrated.sim.relations` judges the rest, and the subject's lowest point must
-    be `BELOW_RIM` under the rim (the rule alone also reads a book lying across a box's walls as in
-    it). A reference that is not a container
-    has no inside (the rule's "in" needs one).
+    `PROBE_OFFSETS` (a 3 x 3 grid 1 cm apart: the envs' release points fall up to 0.94 cm from any
+    point) and settles; the rule of `narrated.sim.relations` judges the rest, and the subject's lowest
+    point must be `BELOW_RIM` under the rim (the rule alone also reads a book lying across a box's walls
+    as in it). A reference that is not a container has no inside (the rule's "in" needs one).
 ``on`` (a support)
     The same drops over the middle of the reference's top; the reference stands as the envs stand it,
     at rest and static. A container is never a support: the rule reads a subject resting in or on it
@@ -24,11 +23,11 @@ hold (the subject)
 
 A triple is **possible** if at least one drop satisfies the relation, and **allowed** if at least
 `MIN_KEPT` of them do: a subject kept only when released exactly over the middle (a ball on the
-orange) is refused, since the envs' release points fall up to 0.94 cm from any point, while the oracle
-planner, which tries several release points an episode, finds one in a wider kept region (a duck, which
-rocks off the book from some drops, is kept by 11 of 36). The verdicts of the whole catalogue are in `TABLE_PATH`
-(``affordances.json``, next to this module), written by ``python -m narrated.sim.affordances`` and
-checked against a fresh run by ``tests/sim/test_affordances.py``.
+orange) is refused, since the envs' release points rarely hit it, while the oracle planner, which
+tries several release points an episode, finds one in a wider kept region (a duck, which rocks off
+the book from most drops, is kept by 11 of 36). The verdicts of the whole catalogue are in
+`TABLE_PATH` (``affordances.json``, next to this module), written by ``python -m
+narrated.sim.affordances`` and checked against a fresh run by ``tests/sim/test_affordances.py``.
 """
 
 from __future__ import annotations
