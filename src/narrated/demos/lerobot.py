@@ -34,6 +34,7 @@ from typing import Any
 
 from narrated.demos.dataset import NVDDataset
 from narrated.demos.format import GRIPPER_COLUMNS, DatasetError
+from narrated.errors import PathError, inside
 
 CODEBASE_VERSION = "v3.0"
 VIDEO_KEY = "observation.images.camera"
@@ -271,8 +272,6 @@ def _check_indices(rows: list[tuple[Path, dict[str, Any]]], info: dict[str, Any]
 
 def _check_episode(folder: LeRobotFolder, episode: dict[str, Any], path: Path) -> None:
     """An episode's task, time span and video file (inside the folder, there)."""
-    from narrated.errors import PathError, inside
-
     number, key = episode["episode_index"], folder.video_key
     tasks = episode.get("tasks")
     texts = [t for t in tasks if isinstance(t, str) and t.strip()] if isinstance(tasks, list) else []
