@@ -164,3 +164,15 @@ def test_a_detector_that_cannot_be_loaded_is_one_line(policy, monkeypatch):
     with pytest.raises(InstructionError, match=r"cannot be loaded \(no checkpoint here\).*--no-detector") as caught:
         run_chain(Config("put the duck in the red box"), policy)
     assert "\n" not in str(caught.value)
+
+
+@pytest.mark.parametrize(("sentence", "message"), [
+    ("put the duck in the box, then put the lego on the book", "states 2 goals"),
+    ("is the duck in the red box?", "question"),
+    ("do not put the duck in the red box", "not to do"),
+])
+def test_the_one_goal_api_refuses_chains_questions_and_negations(sentence, message):
+    from narrated.policy.instruct import task_from_sentence
+
+    with pytest.raises(InstructionError, match=message):
+        task_from_sentence(sentence)
