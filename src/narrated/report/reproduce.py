@@ -70,6 +70,9 @@ from narrated.reward.report import write_outputs
 #: Data (not code) that decides a stage's output: its files' digest is part of the key. The quality stage
 #: measures the shipped reward checkpoint and ranks rollouts of the shipped policy.
 DATA = {"quality": (DEFAULT_CHECKPOINT, DEFAULT_POLICY)}
+#: Processes the data stage generates its videos in: the 2 cores the quick budget is sized for (the videos are the
+#: same with any count). It was one process: 137 s of the quick run's ~13 min on 2 cores (issue 20).
+DATA_WORKERS = 2
 ESTIMATES_S = {"data": 150, "rewards": 240, "figures": 40, "quality": 75, "policies": 300, "relations": 240,
                "report": 5}
 
@@ -207,7 +210,8 @@ def _data(budget: DataBudget, shared: Shared, ctx) -> DataResult:
     """Generate the demonstration videos of every reward seed (into the shared cache)."""
     datasets, videos, demos, success = [], 0, 0, 0
     for index in range(budget.seeds):
-        path = demonstration_dataset(shared.cache, budget.videos, shared.seed + index, progress=False)
+        path = demonstration_dataset(shared.cache, budget.videos, shared.seed + index, progress=False,
+                                     workers=DATA_WORKERS)
         data = NVDDataset(path)
         found = [d for e in data.episodes for d in e["gt_demos"]]
         videos, demos, success = videos + len(data), demos + len(found), success + sum(d["success"] for d in found)

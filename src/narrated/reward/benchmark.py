@@ -62,13 +62,15 @@ def cached_examples(path: Path, build):
     return read_cached(path, BoxExamples.load, build, lambda target, examples: examples.save(target))
 
 
-def demonstration_dataset(cache: Path, videos: int, seed: int, progress: bool) -> Path:
-    """A generated training dataset of `videos` videos from seeds ``1000 * seed ...`` (cached)."""
+def demonstration_dataset(cache: Path, videos: int, seed: int, progress: bool, workers: int = 1) -> Path:
+    """A generated training dataset of `videos` videos from seeds ``1000 * seed ...`` (cached), made by `workers`
+    processes (not part of the tag: the videos are the same with any count, tests/demos/test_generate.py)."""
     config = GenerateConfig(out=Path("."), videos=videos, seed=reward_benchmark_video_seed(seed))
     tag = cache_tag({"generate": config, "format": FORMAT_VERSION}, DATASET_BUILDERS)
     out = Path(cache) / f"nvd_seen_{videos}v_seed{seed}_{tag}"
     # Also when it is there: generate checks what it would skip and makes a damaged video again.
-    note_redone(out, generate_dataset(replace(config, out=out), progress=progress))
+    note_redone(out, generate_dataset(replace(config, out=out, workers=max(1, min(workers, videos))),
+                                      progress=progress))
     return out
 
 

@@ -20,6 +20,7 @@ import numpy as np
 import torch
 from torch.nn import functional as F  # noqa: N812
 
+from narrated.progressbar import bar
 from narrated.reward.features import spatial_features
 from narrated.reward.scenes import BoxExamples
 from narrated.threads import close_quietly
@@ -142,8 +143,6 @@ def train(
         progress: show a progress bar over epochs.
         on_epoch: called after each epoch with (epoch number, metrics) -- e.g. to checkpoint.
     """
-    from tqdm import tqdm
-
     torch.manual_seed(settings.seed)
     rng = np.random.default_rng(settings.seed)
     optimizer = torch.optim.Adam(model.relation_parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
@@ -154,8 +153,8 @@ def train(
     writer = _writer(run_dir, settings)
     try:
         model.train()
-        for epoch in tqdm(range(start, settings.epochs), desc="epochs", disable=not progress, initial=start,
-                          total=settings.epochs):
+        for epoch in bar(range(start, settings.epochs), desc="epochs", disable=not progress, initial=start,
+                         total=settings.epochs):
             pairs = sample_pairs(rng)
             order = rng.permutation(len(pairs))
             totals: dict[str, float] = {}
