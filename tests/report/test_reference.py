@@ -95,7 +95,8 @@ def test_table2b_and_table1_draw_the_reference_rows(tmp_path):
     header = ["policy", "split", "in", "on", "average", "seeds"]
     table = Table(header, [["ObjectPolicyNet, six relations (R_d)", "seen", "0.950", "0.900", "0.925", "1"]])
     shown = with_verdicts(table, "quick", reference)
-    assert shown.rows[0][-2] == "0.99 / – / 0.98" and "pipeline check" in shown.rows[0][-1]
+    assert shown.rows[0][-2] == "0.99 / – / 0.98"
+    assert shown.rows[0][-1] == "quick budget (the paper has no such row); reference 0.99 / 0.98"
     rows = [{"model": "HardNeg", "split": "seen", "relation": "in", "mean": 0.9, "std": 0.0, "values": [0.9]},
             {"model": "HardNeg", "split": "seen", "relation": "avg", "mean": 0.9, "std": 0.0, "values": [0.9]}]
     seen = table1(rows, "seen", {"HardNeg": {"in": 0.95, "avg": 0.92}}, "quick", reference)

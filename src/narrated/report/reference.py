@@ -106,7 +106,7 @@ def verdict(mode: str, measured: Cells, paper: Cells | None, reference: Cells | 
     versus = compare(measured, paper) if paper else ""
     if mode == "quick":
         if not paper:
-            parts.append("quick budget: a pipeline check (the paper has no such row)")
+            parts.append("quick budget (the paper has no such row)")
         elif versus.startswith("below"):
             parts.append(f"quick budget: smoke, {versus}; not the measurement")
         else:
