@@ -3,8 +3,9 @@ allows it (`narrated.sim.affordances`), and the oracle planner's success on the 
 
 The oracle (`narrated.policy.oracle.plan`: the best of the 4^5 release sequences by the ground-truth rule,
 each candidate dropped in the episode's own physics and undone; the planner's verdict on the sequence it
-found is the ceiling here, `oracle_success_rate` also executes it through `env.step`) runs on test episodes of ``PlaceRelation-v0`` with the triple fixed (the
-reference in its default colour, the layout drawn from the episode seed as in every test episode).
+found is the ceiling here, `oracle_success_rate` also executes it through `env.step`) runs on test
+episodes of ``PlaceRelation-v0`` with the triple fixed (the reference in its default colour, the layout
+drawn from the episode seed as in every test episode), one fresh env per subject.
 Prints the coverage summary and one markdown matrix per relation (subjects x references: the ceiling of
 an allowed triple, or why not), the table of docs/policy.md; ``--csv`` also writes every triple.
 
@@ -40,27 +41,32 @@ class Row:
     failed_seeds: tuple[int, ...] = ()
 
 
-_ENV = None
+def _ceilings(job: tuple[str, tuple[tuple[str, int], ...]]) -> list[tuple[float, tuple[int, ...]]]:
+    """The oracle's success on test episodes of each (relation, reference, episodes) of one subject.
 
-
-def _ceiling(job: tuple[str, str, str, int]) -> tuple[float, tuple[int, ...]]:
-    """The oracle's success on `episodes` test episodes of one fixed triple (one env per worker process)."""
-    global _ENV
+    One fresh env per subject: an env's outcomes depend on the bodies it loaded before (their order and
+    parking places), so a per-worker env would make the numbers depend on which worker ran what.
+    """
     from narrated.policy.envs.place import PlaceObjectEnv
     from narrated.policy.envs.tasks import Task
     from narrated.policy.oracle import plan
 
-    subject, relation, reference, episodes = job
-    if _ENV is None:
-        _ENV = PlaceObjectEnv(relations=RELATIONS)
-    _ENV.task = Task(subject, reference, asset(reference).default_color, relation=relation)
-    failed = []
-    for seed in range(TEST_SEED_START, TEST_SEED_START + episodes):
-        _ENV.reset(seed=seed)
-        _, success, _ = plan(_ENV)  # its drop ran in the episode's physics (restored after), so not run twice
-        if not success:
-            failed.append(seed)
-    return 1 - len(failed) / episodes, tuple(failed)
+    subject, triples = job
+    env = PlaceObjectEnv(relations=RELATIONS)
+    results = []
+    try:
+        for relation, reference, episodes in triples:
+            env.task = Task(subject, reference, asset(reference).default_color, relation=relation)
+            failed = []
+            for seed in range(TEST_SEED_START, TEST_SEED_START + episodes):
+                env.reset(seed=seed)
+                _, success, _ = plan(env)  # its drop ran in the episode's physics (restored after), so not run twice
+                if not success:
+                    failed.append(seed)
+            results.append((1 - len(failed) / episodes, tuple(failed)))
+    finally:
+        env.close()
+    return results
 
 
 def measure(contact_episodes: int, directional_episodes: int, workers: int,
@@ -75,17 +81,22 @@ def measure(contact_episodes: int, directional_episodes: int, workers: int,
                 episodes = directional_episodes if relation in DIRECTIONAL else contact_episodes
                 rows.append(Row(subject, relation, reference, verdict.possible, verdict.allowed, verdict.reason,
                                 episodes if verdict.allowed else 0))
-    jobs = [(r.subject, r.relation, r.reference, r.episodes) for r in rows if r.allowed]
+    measured = [r for r in rows if r.allowed and r.episodes]
+    jobs = [(subject, tuple((r.relation, r.reference, r.episodes) for r in measured if r.subject == subject))
+            for subject in dict.fromkeys(r.subject for r in measured)]
     with multiprocessing.get_context("spawn").Pool(workers) as pool:
-        results = dict(zip(jobs, pool.map(_ceiling, jobs, chunksize=4), strict=True))
-    return [Row(**{**r.__dict__, "ceiling": results[(r.subject, r.relation, r.reference, r.episodes)][0],
-                   "failed_seeds": results[(r.subject, r.relation, r.reference, r.episodes)][1]})
-            if r.allowed else r for r in rows]
+        per_subject = pool.map(_ceilings, jobs, chunksize=1)
+    results = {(subject, relation, reference): value
+               for (subject, triples), values in zip(jobs, per_subject, strict=True)
+               for (relation, reference, _), value in zip(triples, values, strict=True)}
+    return [Row(**{**r.__dict__, "ceiling": results[(r.subject, r.relation, r.reference)][0],
+                   "failed_seeds": results[(r.subject, r.relation, r.reference)][1]})
+            if (r.subject, r.relation, r.reference) in results else r for r in rows]
 
 
 def _cell(row: Row) -> str:
     if row.allowed:
-        return f"{row.ceiling:.2f}"
+        return "✓" if row.ceiling is None else f"{row.ceiling:.2f}"
     verdict = affordances.verdict(row.subject, row.relation, row.reference)
     return f"✗ {verdict.kept}/{verdict.drops}" if verdict.drops else "—"
 
@@ -105,18 +116,19 @@ def summary(rows: list[Row]) -> list[str]:
     """Coverage and ceiling lines."""
     possible = [r for r in rows if r.possible]
     allowed = [r for r in rows if r.allowed]
-    low = [r for r in allowed if r.ceiling < 0.99]
+    measured = [r for r in allowed if r.ceiling is not None]
+    low = [r for r in measured if r.ceiling < 0.99]
     lines = [f"triples: {len(rows)}; physically possible {len(possible)}; allowed {len(allowed)} "
              f"({len(allowed) / len(possible):.1%} of the possible)"]
     for relation in RELATIONS:
-        these = [r for r in allowed if r.relation == relation]
+        these = [r for r in measured if r.relation == relation]
         if not these:
             continue
         ceilings = [r.ceiling for r in these]
         lines.append(f"  {relation}: {len(these)} allowed of {sum(r.possible for r in rows if r.relation == relation)} "
                      f"possible; oracle ceiling min {min(ceilings):.2f}, mean {sum(ceilings) / len(ceilings):.3f} "
                      f"({these[0].episodes} test episodes each)")
-    lines.append(f"allowed triples with ceiling >= 0.99: {len(allowed) - len(low)} of {len(allowed)}")
+    lines.append(f"measured allowed triples with ceiling >= 0.99: {len(measured) - len(low)} of {len(measured)}")
     lines += [f"  below 0.99: {r.subject} {r.relation} {r.reference}: {r.ceiling:.2f} (failed seeds "
               f"{', '.join(str(s - TEST_SEED_START) for s in r.failed_seeds)} after TEST_SEED_START)" for r in low]
     return lines
@@ -125,7 +137,8 @@ def summary(rows: list[Row]) -> list[str]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--contact-episodes", type=int, default=50, help="test episodes per 'in' / 'on' triple")
-    parser.add_argument("--directional-episodes", type=int, default=10, help="test episodes per directional triple")
+    parser.add_argument("--directional-episodes", type=int, default=10,
+                        help="test episodes per directional triple (0: not measured)")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--subjects", nargs="+", help="only these subjects (a quick look)")
     parser.add_argument("--csv", help="also write every triple to this CSV file")
