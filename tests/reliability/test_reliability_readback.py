@@ -38,12 +38,15 @@ def test_a_full_disk_under_tensorboard_is_the_disk_full_line_without_a_thread_tr
 def test_a_failed_training_stops_its_tensorboard_writer_thread(cli, paths, monkeypatch):
     import narrated.reward.pretrain as pretrain
 
+    def writers() -> set[threading.Thread]:
+        return {t for t in threading.enumerate() if type(t).__name__ == "_AsyncWriterThread" and t.is_alive()}
+
     monkeypatch.setattr(pretrain, "save_checkpoint", _full_disk)  # the first epoch's checkpoint meets a full disk
+    before = writers()  # other tests' runs in this process may have left theirs
     outcome = cli(["finetune", "--data", paths["data"], "--init", "None", "--out", "ft", "--epochs", "3",
                    "--runs", "tb", "--no-progress"])
     assert_one_line_error(outcome, "finetune", 1, "No space left on device; the disk is full")
-    writers = [t for t in threading.enumerate() if type(t).__name__ == "_AsyncWriterThread" and t.is_alive()]
-    assert not writers  # closed on the way out, not left running beside the next command
+    assert not writers() - before  # closed on the way out, not left running beside the next command
 
 def _help(columns: str) -> subprocess.CompletedProcess:
     env = {**os.environ, "COLUMNS": columns}
