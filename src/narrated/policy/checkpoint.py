@@ -15,7 +15,7 @@ import numpy as np
 
 from narrated.atomic import atomic_path
 from narrated.config.choices import GoalEncoding, ObsMode, Task
-from narrated.errors import NarratedError, non_finite_tensor, size_problem
+from narrated.errors import NarratedError, masked_record, non_finite_tensor, size_problem
 
 #: 2: the object observation grew from 16 to 20 features (table-plane offsets); version-1 object policies do not load.
 #: 3: the container's offset is read from its footprint (`container_footprint_centre`), not a fixed plane.
@@ -102,7 +102,7 @@ def save_policy(model, directory: str | Path, obs_mode: ObsMode, config: dict, t
     meta = {"format_version": FORMAT_VERSION, "narrated_version": __version__, "obs_mode": obs_mode,
             "task": task, "goal_encoding": goal_encoding, "goal_features": goal_features, "config": config}
     with atomic_path(directory / "config.json") as tmp:  # written last: a folder with it is complete
-        tmp.write_text(json.dumps(meta, indent=2, default=str), encoding="utf-8")
+        tmp.write_text(json.dumps(masked_record(meta), indent=2, default=str), encoding="utf-8")
     return directory
 
 

@@ -29,11 +29,13 @@ from pathlib import Path
 
 import numpy as np
 from rich.console import Console
+from rich.markup import escape
 
 from narrated.atomic import atomic_path, write_json
 from narrated.cachekeys import code_digest, settings_digest
 from narrated.caches import read_cached
 from narrated.config.benchmark_reward_quality import VALIDATION_SEED_SHIFT, Config
+from narrated.errors import mask_secrets
 from narrated.goals import RELATIONS
 from narrated.policy.ranking import Rollout, collect_rollouts, rank_rollouts
 from narrated.reward.detector import RewardDetector
@@ -317,7 +319,7 @@ def run(config: Config) -> RewardQuality:
         detector = RewardDetector.load(None if not config.checkpoints else fetch(config.checkpoints[0]))
         draw_figures(detector, {s.split: s.tracks for s in sets}, out, seed=_seeds(config)[0])
     print(table)  # plain: a markdown table that a terminal's width must not fold
-    Console().print(f"[bold]{out}[/]: reward_quality.json, reward_quality.md"
+    Console().print(f"[bold]{escape(mask_secrets(str(out)))}[/]: reward_quality.json, reward_quality.md"
                     f"{', confusion.png, progress_curves.png' if config.figures else ''} "
                     f"({result.seconds:.0f} s)")
     return result

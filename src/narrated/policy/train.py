@@ -21,6 +21,7 @@ from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
 from narrated.config.train_policy import Config
+from narrated.errors import masked_record
 from narrated.policy.checkpoint import PolicyCheckpointError, load_policy, save_policy
 from narrated.policy.envs.place import EPISODE_STEPS, PlaceObjectEnv
 from narrated.policy.evaluate import evaluate, evaluate_relations, sb3_actor
@@ -139,7 +140,7 @@ def _callbacks(config: Config, out: Path, scorer):
 
         def _on_training_start(self) -> None:
             self.env = PlaceObjectEnv(obs_mode=config.obs, split="seen", **config.env_kwargs())  # the rule only
-            self.logger.record("hparams/config", str(_jsonable(config)))
+            self.logger.record("hparams/config", str(masked_record(_jsonable(config))))
 
         def _on_step(self) -> bool:
             if config.eval_every and self.num_timesteps % config.eval_every < self.training_env.num_envs:

@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Literal
 
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from narrated import __version__
@@ -38,6 +39,7 @@ from narrated.cachekeys import files_digest
 from narrated.config.benchmark_reward_quality import Config as QualityConfig
 from narrated.config.reproduce import STAGES, Config
 from narrated.demos.dataset import NVDDataset
+from narrated.errors import mask_secrets
 from narrated.executors import Resources, make_executor
 from narrated.goals import RELATIONS
 from narrated.policy import benchmark as policy_benchmark
@@ -95,7 +97,7 @@ def run(config: Config, budget: Budget | None = None) -> None:
     for name, result in results.items():
         state = "cached" if result.cached else "ran"
         console.print(f"{name:<9} {state:>6}  {result.wall_s:7.1f} s")
-    console.print(f"[bold green]report:[/] {results['report'].results.index}")
+    console.print(f"[bold green]report:[/] {escape(mask_secrets(str(results['report'].results.index)))}")
 
 
 class _StageBars:
