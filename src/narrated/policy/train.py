@@ -6,6 +6,7 @@ Reads top to bottom: config, env and model setup (or resume), the learning loop 
 
 from __future__ import annotations
 
+import os
 import pickle
 import shutil
 import tempfile
@@ -22,6 +23,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
 from narrated.config.train_policy import Config
 from narrated.errors import masked_record
+from narrated.folders import created_mode
 from narrated.policy.checkpoint import PolicyCheckpointError, load_policy, save_policy
 from narrated.policy.envs.place import EPISODE_STEPS, PlaceObjectEnv
 from narrated.policy.evaluate import evaluate, evaluate_relations, sb3_actor
@@ -187,6 +189,7 @@ def save_resume(model, out: Path) -> Path:
     at any moment leaves the previous checkpoint or the new one, never a half-written file."""
     out.mkdir(parents=True, exist_ok=True)
     partial = Path(tempfile.mkdtemp(prefix=".resume.partial-", dir=out))
+    os.chmod(partial, created_mode(folder=True))  # it becomes out/resume: the umask's mode, not mkdtemp's 0700
     model.save(partial / "model.zip")
     model.save_replay_buffer(partial / "replay_buffer.pkl")
     final, old = out / "resume", out / ".resume.old"
