@@ -15,8 +15,8 @@ import json
 import sys
 from pathlib import Path
 
-from narrated.language.parser import NegatedRelationError, ParseError
 from narrated.language.sequence import ClauseError, UnsupportedInstructionError, goal_sequence
+from narrated.language.types import NegatedRelationError, ParseError
 
 DATA = Path(__file__).resolve().parents[1] / "tests" / "language" / "data" / "sequences"
 

@@ -27,8 +27,9 @@ from dataclasses import dataclass
 from narrated.config.choices import ParserBackend
 from narrated.goals import Goal
 from narrated.language.lexicon import OBJECT_PRONOUNS, VERBS
-from narrated.language.parser import NegatedRelationError, ParsedGoal, ParseError, parse_all
+from narrated.language.parser import parse_all
 from narrated.language.tokenize import clause_breaks, tokenize_with_offsets
+from narrated.language.types import NegatedRelationError, ParsedGoal, ParseError
 
 
 class ClauseError(ParseError):
